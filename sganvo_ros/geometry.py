@@ -1,0 +1,193 @@
+"""SE(3) and pinhole-camera geometry shared by the network, the data tools and the odometer.
+
+Conventions (``../shared/DESIGN.md``): poses are 4x4 ``T_a_b`` mapping points of frame ``b``
+into frame ``a``; pose vectors are ``[tx, ty, tz, rx, ry, rz]`` with the rotation as an
+axis-angle (so(3) exponential); cameras are optical (x right, y down, z forward).
+Every function works on batched tensors (any leading dimensions) of float32 or float64.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+_SMALL_ANGLE = 1e-4
+_NEAR_PI = math.pi - 1e-3
+
+
+def skew(v: torch.Tensor) -> torch.Tensor:
+    """Return the cross-product matrix ``[v]x`` of ``v`` (``[..., 3]`` -> ``[..., 3, 3]``)."""
+    x, y, z = v.unbind(-1)
+    zero = torch.zeros_like(x)
+    rows = (
+        torch.stack([zero, -z, y], dim=-1),
+        torch.stack([z, zero, -x], dim=-1),
+        torch.stack([-y, x, zero], dim=-1),
+    )
+    return torch.stack(rows, dim=-2)
+
+
+def so3_exp(rotvec: torch.Tensor) -> torch.Tensor:
+    """Rodrigues' formula, with Taylor terms near zero so gradients stay finite."""
+    theta_sq = (rotvec * rotvec).sum(-1, keepdim=True)
+    theta = theta_sq.clamp_min(_SMALL_ANGLE**2).sqrt()
+    small = theta_sq < _SMALL_ANGLE**2
+    a = torch.where(small, 1.0 - theta_sq / 6.0, torch.sin(theta) / theta)
+    b = torch.where(small, 0.5 - theta_sq / 24.0, (1.0 - torch.cos(theta)) / theta**2)
+    k = skew(rotvec)
+    eye = torch.eye(3, dtype=rotvec.dtype, device=rotvec.device).expand_as(k)
+    return eye + a[..., None] * k + b[..., None] * (k @ k)
+
+
+def so3_log(rotation: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`so3_exp` for angles in ``[0, pi]``."""
+    w = torch.stack(
+        [
+            rotation[..., 2, 1] - rotation[..., 1, 2],
+            rotation[..., 0, 2] - rotation[..., 2, 0],
+            rotation[..., 1, 0] - rotation[..., 0, 1],
+        ],
+        dim=-1,
+    )
+    trace = rotation[..., 0, 0] + rotation[..., 1, 1] + rotation[..., 2, 2]
+    w_norm = w.norm(dim=-1)
+    theta = torch.atan2(w_norm, trace - 1.0)
+    factor = torch.where(
+        theta < _SMALL_ANGLE, 0.5 + theta**2 / 12.0, theta / w_norm.clamp_min(1e-12)
+    )
+    generic = factor[..., None] * w
+    # Near pi, sin(theta) vanishes: read the axis from the symmetric part (R + I) / 2 = n n^T.
+    sym = 0.5 * (rotation + torch.eye(3, dtype=rotation.dtype, device=rotation.device))
+    diag = torch.diagonal(sym, dim1=-2, dim2=-1)
+    col = diag.argmax(-1)
+    axis = torch.gather(sym, -1, col[..., None, None].expand(*sym.shape[:-1], 1)).squeeze(-1)
+    axis = axis / axis.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    axis = torch.where((axis * w).sum(-1, keepdim=True) < 0, -axis, axis)
+    near_pi = (theta > _NEAR_PI)[..., None]
+    return torch.where(near_pi, theta[..., None] * axis, generic)
+
+
+def pose_vec_to_mat(pose_vec: torch.Tensor) -> torch.Tensor:
+    """``[..., 6]`` pose vector -> ``[..., 4, 4]`` transform (translation is not rotated)."""
+    rotation = so3_exp(pose_vec[..., 3:])
+    top = torch.cat([rotation, pose_vec[..., :3, None]], dim=-1)
+    bottom = torch.zeros_like(top[..., :1, :])
+    bottom[..., 0, 3] = 1.0
+    return torch.cat([top, bottom], dim=-2)
+
+
+def mat_to_pose_vec(transform: torch.Tensor) -> torch.Tensor:
+    """``[..., 4, 4]`` transform -> ``[..., 6]`` pose vector."""
+    return torch.cat([transform[..., :3, 3], so3_log(transform[..., :3, :3])], dim=-1)
+
+
+def invert_pose(transform: torch.Tensor) -> torch.Tensor:
+    """Closed-form inverse of a rigid transform: ``[R t] -> [R^T, -R^T t]``."""
+    rot_t = transform[..., :3, :3].transpose(-1, -2)
+    trans = -(rot_t @ transform[..., :3, 3:])
+    out = transform.clone()
+    out[..., :3, :3] = rot_t
+    out[..., :3, 3:] = trans
+    return out
+
+
+def compose(t_a_b: torch.Tensor, t_b_c: torch.Tensor) -> torch.Tensor:
+    """``T_a_c = T_a_b T_b_c``: named so that the frame chain reads left to right."""
+    return t_a_b @ t_b_c
+
+
+def scale_intrinsics(intrinsics: torch.Tensor, scale_x: float, scale_y: float) -> torch.Tensor:
+    """Intrinsics after resizing the image by ``scale_x`` (width) and ``scale_y`` (height).
+
+    ``fx, skew, cx`` scale with the width and ``fy, cy`` with the height, the DESIGN
+    convention, so every resize in the project moves the intrinsics the same way.
+    """
+    scale = torch.tensor(
+        [[scale_x, scale_x, scale_x], [1.0, scale_y, scale_y], [1.0, 1.0, 1.0]],
+        dtype=intrinsics.dtype,
+        device=intrinsics.device,
+    )
+    return intrinsics * scale
+
+
+def pixel_grid(height: int, width: int, like: torch.Tensor) -> torch.Tensor:
+    """Homogeneous pixel coordinates ``[3, H*W]`` (u along the width, v along the height)."""
+    v, u = torch.meshgrid(
+        torch.arange(height, dtype=like.dtype, device=like.device),
+        torch.arange(width, dtype=like.dtype, device=like.device),
+        indexing="ij",
+    )
+    return torch.stack([u.reshape(-1), v.reshape(-1), torch.ones_like(u).reshape(-1)], dim=0)
+
+
+def backproject(depth: torch.Tensor, intrinsics: torch.Tensor) -> torch.Tensor:
+    """Depth ``[B, 1, H, W]`` -> camera points ``[B, 3, H*W]``: ``X = d K^-1 p``."""
+    batch, _, height, width = depth.shape
+    rays = torch.linalg.inv(intrinsics) @ pixel_grid(height, width, depth)
+    return rays * depth.reshape(batch, 1, height * width)
+
+
+def project(
+    points: torch.Tensor, intrinsics: torch.Tensor, min_depth: float = 1e-3
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Camera points ``[B, 3, N]`` -> pixels ``[B, 2, N]`` and a mask of points in front."""
+    image_points = intrinsics @ points
+    z = image_points[:, 2:3]
+    in_front = z > min_depth
+    pixels = image_points[:, :2] / z.clamp_min(min_depth)
+    return pixels, in_front
+
+
+def transform_points(transform: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """Apply ``[B, 4, 4]`` to points ``[B, 3, N]``."""
+    return transform[:, :3, :3] @ points + transform[:, :3, 3:]
+
+
+def inverse_warp(
+    source: torch.Tensor,
+    target_depth: torch.Tensor,
+    t_source_target: torch.Tensor,
+    intrinsics: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Render the target view from ``source`` by bilinear sampling.
+
+    Each target pixel ``p`` with depth ``d(p)`` lands at ``p' = K T_source_target d(p) K^-1 p``
+    in the source image, which is sampled there. Returns the warped image ``[B, C, H, W]`` and a
+    float validity mask ``[B, 1, H, W]``: 1 where ``p'`` lies inside the source image and in
+    front of its camera.
+    """
+    batch, _, height, width = source.shape
+    points = transform_points(t_source_target, backproject(target_depth, intrinsics))
+    pixels, in_front = project(points, intrinsics)
+    u = pixels[:, 0].reshape(batch, height, width)
+    v = pixels[:, 1].reshape(batch, height, width)
+    grid = torch.stack([2.0 * u / (width - 1) - 1.0, 2.0 * v / (height - 1) - 1.0], dim=-1)
+    warped = F.grid_sample(
+        source, grid, mode="bilinear", padding_mode="border", align_corners=True
+    )
+    tol = 1e-3  # pixels: round-off at the image border must not invalidate a pixel
+    inside = (u > -tol) & (u < width - 1 + tol) & (v > -tol) & (v < height - 1 + tol)
+    valid = inside & in_front.reshape(batch, height, width)
+    return warped, valid.unsqueeze(1).to(source.dtype)
+
+
+def disparity_to_depth(
+    disparity_px: torch.Tensor,
+    fx: torch.Tensor | float,
+    baseline: torch.Tensor | float,
+    min_disparity: float = 1e-3,
+) -> torch.Tensor:
+    """``depth = fx * b / disparity``, disparity in pixels, clamped away from zero."""
+    return fx * baseline / disparity_px.clamp_min(min_disparity)
+
+
+def depth_to_disparity(
+    depth: torch.Tensor,
+    fx: torch.Tensor | float,
+    baseline: torch.Tensor | float,
+    min_depth: float = 1e-3,
+) -> torch.Tensor:
+    """``disparity = fx * b / depth`` in pixels, the inverse of :func:`disparity_to_depth`."""
+    return fx * baseline / depth.clamp_min(min_depth)
