@@ -13,6 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_flake8():
     result = subprocess.run(
         [sys.executable, "-m", "ruff", "check", "--select", "E,W,F,I,B", str(ROOT)],
-        capture_output=True, text=True,
+        capture_output=True,
+        text=True,
     )
     assert result.returncode == 0, result.stdout + result.stderr
