@@ -1,0 +1,154 @@
+"""One-file checkpoints: a format tag and version, the config as a plain dict, the weights.
+
+Loading always uses ``torch.load(weights_only=True)``, so a checkpoint can never run code;
+every way a file can be wrong ends in one :class:`CheckpointError` line that names the file.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from sganvo_ros.model import SGANVO, SGANVOConfig
+
+FORMAT = "sganvo_ros.checkpoint"
+VERSION = 1
+
+_PLAIN = (bool, int, float, str, type(None))
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be used, with the reason in one line."""
+
+
+@dataclass
+class Checkpoint:
+    config: SGANVOConfig
+    model_state: dict[str, torch.Tensor]
+    critic_state: dict[str, torch.Tensor] | None
+    training: dict[str, Any] | None
+
+
+def _check_plain(value: Any, where: str) -> None:
+    """Refuse at save time what ``weights_only`` loading would refuse later."""
+    if isinstance(value, (torch.Tensor, *_PLAIN)):
+        return
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if not isinstance(key, _PLAIN):
+                raise ValueError(f"checkpoint {where} has a key of type {type(key).__name__}")
+            _check_plain(item, f"{where}[{key!r}]")
+        return
+    if isinstance(value, list | tuple):
+        for index, item in enumerate(value):
+            _check_plain(item, f"{where}[{index}]")
+        return
+    raise ValueError(
+        f"checkpoint {where} is a {type(value).__name__}; only tensors and plain python "
+        "values (numbers, strings, lists, dicts) can be stored"
+    )
+
+
+def save_checkpoint(
+    path: str | os.PathLike,
+    config: SGANVOConfig,
+    model_state: dict[str, torch.Tensor],
+    critic_state: dict[str, torch.Tensor] | None = None,
+    training: dict[str, Any] | None = None,
+) -> None:
+    """Write atomically (temporary file, then ``os.replace``): a crash never leaves half a file."""
+    path = Path(path)
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "config": config.to_dict(),
+        "model_state": model_state,
+        "critic_state": critic_state,
+        "training": training,
+    }
+    _check_plain(payload, "content")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            torch.save(payload, stream)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temp_name, path)
+    except BaseException:
+        Path(temp_name).unlink(missing_ok=True)
+        raise
+
+
+def _first_line(error: BaseException, marker: str | None = None) -> str:
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    if marker is not None:
+        lines = [line for line in lines if marker in line] or lines
+    if not lines:
+        return type(error).__name__
+    return lines[0].split(". ")[0].rstrip(".")  # torch's first sentence says what failed
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> Checkpoint:
+    """Read a checkpoint written by :func:`save_checkpoint`; :class:`CheckpointError` if not."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path}: no such file")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as error:
+        if "GLOBAL" in str(error):  # weights_only met a callable: the file would run code
+            raise CheckpointError(
+                f"checkpoint {path} was refused because loading it would run code "
+                f"({_first_line(error, 'GLOBAL')})"
+            ) from None
+        raise CheckpointError(f"checkpoint {path} is truncated or not a torch file") from None
+    except (RuntimeError, EOFError, KeyError, OSError, ValueError) as error:
+        raise CheckpointError(
+            f"checkpoint {path} is truncated or not a torch file ({_first_line(error)})"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        tag = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(
+            f"checkpoint {path} is not an sganvo_ros checkpoint (format {tag!r}, "
+            f"expected {FORMAT!r})"
+        )
+    if payload.get("version") != VERSION:
+        raise CheckpointError(
+            f"checkpoint {path} has format version {payload.get('version')!r}; this "
+            f"sganvo_ros reads version {VERSION}"
+        )
+    missing = sorted({"config", "model_state"} - set(payload))
+    if missing:
+        raise CheckpointError(f"checkpoint {path} lacks {', '.join(missing)}")
+    try:
+        config = SGANVOConfig.from_dict(payload["config"])
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(
+            f"checkpoint {path} holds an invalid config: {_first_line(error)}"
+        ) from None
+    return Checkpoint(
+        config=config,
+        model_state=payload["model_state"],
+        critic_state=payload.get("critic_state"),
+        training=payload.get("training"),
+    )
+
+
+def load_model(path: str | os.PathLike, device: Any = "cpu") -> SGANVO:
+    """Build the network a checkpoint describes, load its weights, in ``eval()`` mode."""
+    checkpoint = load_checkpoint(path, map_location=device)
+    model = SGANVO(checkpoint.config)
+    try:
+        model.load_state_dict(checkpoint.model_state)
+    except (RuntimeError, TypeError, AttributeError) as error:
+        raise CheckpointError(
+            f"checkpoint {path}: weights do not fit its config ({_first_line(error)})"
+        ) from None
+    return model.to(device).eval()
