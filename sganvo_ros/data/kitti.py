@@ -1,0 +1,209 @@
+"""KITTI odometry folders: ``sequences/XX/{image_2,image_3,calib.txt,times.txt}`` and poses.
+
+``poses/XX.txt`` is optional (sequences 11-21 have none) and so is ``depth_2/`` (only the
+synthetic drives carry it). Left and right images are paired by file number; a number present
+on one side only is dropped and counted in the log.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from sganvo_ros.data.depth_png import read_depth_png
+from sganvo_ros.data.errors import DataError
+from sganvo_ros.data.frame import StereoFrame
+from sganvo_ros.pose_file import PoseFileError, read_poses
+
+LOG = logging.getLogger(__name__)
+
+CALIB_KEYS = ("P0", "P1", "P2", "P3", "Tr")
+
+
+def baseline_from_projection(right_projection: np.ndarray) -> float:
+    """Stereo baseline in metres from the right camera's rectified ``P``: ``-P[0,3] / P[0,0]``.
+
+    ``P[0,3]`` is taken relative to the left camera, as in ROS ``CameraInfo`` (KITTI's P3 minus
+    P2). The bag reader and the KITTI reader both go through here, so a KITTI folder and the
+    bag made from it give bit-identical baselines.
+    """
+    return float(-right_projection[0, 3] / right_projection[0, 0])
+
+
+@dataclass(frozen=True)
+class KittiCalibration:
+    """The rectified colour cameras of ``calib.txt``: P2 (left) and P3 (right)."""
+
+    p2: np.ndarray
+    p3: np.ndarray
+
+    @property
+    def left_intrinsics(self) -> np.ndarray:
+        return self.p2[:, :3].copy()
+
+    @property
+    def right_intrinsics(self) -> np.ndarray:
+        return self.p3[:, :3].copy()
+
+    @property
+    def right_projection(self) -> np.ndarray:
+        """The right camera's ``P`` in the ROS form ``[K3 | (Tx, 0, 0)]``, relative to the left."""
+        projection = np.hstack([self.right_intrinsics, np.zeros((3, 1))])
+        projection[0, 3] = self.p3[0, 3] - self.p2[0, 3]
+        return projection
+
+    @property
+    def baseline(self) -> float:
+        return baseline_from_projection(self.right_projection)
+
+
+def read_calibration(path: Path) -> KittiCalibration:
+    """Parse ``calib.txt``; only P2 and P3 are required."""
+    if not path.is_file():
+        raise DataError(f"{path.parent}: KITTI sequence folder has no calib.txt")
+    matrices: dict[str, np.ndarray] = {}
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        key, _, rest = line.partition(":")
+        try:
+            values = np.array([float(v) for v in rest.split()], dtype=np.float64)
+        except ValueError:
+            raise DataError(f"{path}:{number}: not a number in {line.strip()!r}") from None
+        if values.size != 12:
+            raise DataError(f"{path}:{number}: {key.strip()} has {values.size} numbers, not 12")
+        matrices[key.strip()] = values.reshape(3, 4)
+    missing = [key for key in ("P2", "P3") if key not in matrices]
+    if missing:
+        raise DataError(f"{path}: missing {', '.join(missing)}")
+    return KittiCalibration(p2=matrices["P2"], p3=matrices["P3"])
+
+
+def write_calibration(path: Path, matrices: dict[str, np.ndarray]) -> None:
+    """Write ``calib.txt`` lines ``KEY: 12 numbers`` in KITTI's order."""
+    lines = []
+    for key in CALIB_KEYS:
+        numbers = " ".join(f"{v:.12e}" for v in np.asarray(matrices[key]).reshape(-1))
+        lines.append(f"{key}: {numbers}")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """Read an 8-bit PNG as ``HxWx3`` RGB (grey is repeated to 3 channels)."""
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise DataError(f"{path}: cannot read image")
+    if raw.dtype != np.uint8:
+        raise DataError(f"{path}: expected an 8-bit image, got {raw.dtype}")
+    if raw.ndim == 2:
+        return np.repeat(raw[:, :, None], 3, axis=2)
+    if raw.shape[2] == 4:
+        return cv2.cvtColor(raw, cv2.COLOR_BGRA2RGB)
+    return cv2.cvtColor(raw, cv2.COLOR_BGR2RGB)
+
+
+def write_rgb(path: Path, image: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
+        raise DataError(f"{path}: cannot write image")
+
+
+def read_times(path: Path) -> np.ndarray:
+    """Read ``times.txt`` (seconds, one a line)."""
+    if not path.is_file():
+        raise DataError(f"{path.parent}: KITTI sequence folder has no times.txt")
+    try:
+        return np.array([float(v) for v in path.read_text().split()], dtype=np.float64)
+    except ValueError:
+        raise DataError(f"{path}: times must be numbers, one a line") from None
+
+
+def seconds_to_ns(seconds: float) -> int:
+    return int(round(float(seconds) * 1e9))
+
+
+def _numbered_pngs(folder: Path) -> dict[int, Path]:
+    if not folder.is_dir():
+        raise DataError(f"{folder}: missing image folder")
+    files = {}
+    for path in folder.glob("*.png"):
+        if path.stem.isdigit():
+            files[int(path.stem)] = path
+    return files
+
+
+class KittiSequence:
+    """One sequence of a KITTI odometry root, read lazily frame by frame."""
+
+    def __init__(self, root: str | Path, sequence: str) -> None:
+        self.root = Path(root)
+        self.sequence = sequence
+        self.folder = self.root / "sequences" / sequence
+        if not self.folder.is_dir():
+            raise DataError(f"{self.folder}: no such KITTI sequence folder")
+        self.calibration = read_calibration(self.folder / "calib.txt")
+        self.times = read_times(self.folder / "times.txt")
+        left = _numbered_pngs(self.folder / "image_2")
+        right = _numbered_pngs(self.folder / "image_3")
+        self.numbers = sorted(set(left) & set(right))
+        dropped_left = len(left) - len(self.numbers)
+        dropped_right = len(right) - len(self.numbers)
+        if dropped_left or dropped_right:
+            LOG.warning(
+                "%s: dropped %d left and %d right images without a partner",
+                self.folder,
+                dropped_left,
+                dropped_right,
+            )
+        if not self.numbers:
+            raise DataError(f"{self.folder}: no stereo pairs in image_2/ and image_3/")
+        self._left = left
+        self._right = right
+        if self.numbers[-1] >= len(self.times):
+            raise DataError(
+                f"{self.folder / 'times.txt'}: {len(self.times)} times, "
+                f"but images go up to {self.numbers[-1]:06d}"
+            )
+        self.poses = self._read_poses()
+
+    def _read_poses(self) -> np.ndarray | None:
+        path = self.root / "poses" / f"{self.sequence}.txt"
+        if not path.is_file():
+            return None
+        try:
+            frames, poses = read_poses(path)
+        except PoseFileError as err:
+            raise DataError(str(err)) from None
+        by_frame = dict(zip(frames.tolist(), poses, strict=True))
+        missing = [n for n in self.numbers if n not in by_frame]
+        if missing:
+            raise DataError(f"{path}: no pose for frame {missing[0]} ({len(missing)} missing)")
+        return np.stack([by_frame[n] for n in self.numbers])
+
+    def __len__(self) -> int:
+        return len(self.numbers)
+
+    def depth(self, position: int) -> np.ndarray | None:
+        """Ground-truth left depth (metres, 0 = none) of a frame, if ``depth_2/`` has it."""
+        path = self.folder / "depth_2" / f"{self.numbers[position]:06d}.png"
+        return read_depth_png(path) if path.is_file() else None
+
+    def frame(self, position: int) -> StereoFrame:
+        number = self.numbers[position]
+        return StereoFrame(
+            left=read_rgb(self._left[number]),
+            right=read_rgb(self._right[number]),
+            intrinsics=self.calibration.left_intrinsics,
+            baseline=self.calibration.baseline,
+            stamp_ns=seconds_to_ns(self.times[number]),
+            gt_pose=None if self.poses is None else self.poses[position].copy(),
+            index=number,
+        )
+
+    def frames(self) -> Iterator[StereoFrame]:
+        for position in range(len(self)):
+            yield self.frame(position)

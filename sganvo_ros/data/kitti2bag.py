@@ -1,0 +1,196 @@
+"""``sganvo-kitti2bag``: a KITTI odometry sequence -> a ROS 2 Jazzy bag with DESIGN's topics.
+
+Per frame: both ``CameraInfo`` (K, P with the baseline in the right camera's ``P[0,3]``, zero
+D), both rgb8 ``Image`` and, where the sequence has poses, the ground truth as
+``nav_msgs/Odometry``. Stamps are ``times.txt`` (plus ``--start-time``), as header stamps and
+as bag receive times. Bags are written as rosbag2 version 9, the format Jazzy records and plays.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shutil
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Writer
+from rosbags.rosbag2.enums import StoragePlugin
+from rosbags.rosbag2.errors import WriterError
+from tqdm import tqdm
+
+from sganvo_ros.data import ros_messages as msgs
+from sganvo_ros.data.errors import DataError
+from sganvo_ros.data.frame import StereoFrame
+from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.data.topics import StereoTopics
+
+LOG = logging.getLogger(__name__)
+
+JAZZY_BAG_VERSION = 9
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+
+
+def write_stereo_bag(
+    out: str | Path,
+    frames: Iterable[StereoFrame],
+    right_projection: np.ndarray,
+    storage: str = "mcap",
+    topics: StereoTopics | None = None,
+    with_ground_truth: bool = True,
+    total: int | None = None,
+) -> int:
+    """Write stereo frames to a new bag at ``out``; return the number of frames written.
+
+    ``right_projection`` is the right camera's rectified ``P`` relative to the left
+    (``P[0,3] = -fx b``); its 3x3 part is the right ``K``. The left ``K`` and ``P = [K|0]``
+    come from each frame. ``with_ground_truth`` adds the odometry topic (frames then need
+    ``gt_pose``).
+    """
+    out = Path(out)
+    topics = topics or StereoTopics()
+    if storage not in STORAGES:
+        raise DataError(f"unknown bag storage {storage!r} (use {' or '.join(STORAGES)})")
+    store = msgs.typestore()
+    try:
+        writer = Writer(out, version=JAZZY_BAG_VERSION, storage_plugin=STORAGES[storage])
+        writer.open()
+    except WriterError as err:
+        raise DataError(f"{out}: cannot create bag ({err})") from None
+    written = 0
+    try:
+        # A non-empty map: Jazzy's metadata reader rejects a null custom_data.
+        writer.set_custom_data("sganvo_ros.writer", "sganvo-kitti2bag")
+        connections = {
+            "left_info": writer.add_connection(
+                topics.left_info, msgs.CAMERA_INFO, typestore=store
+            ),
+            "right_info": writer.add_connection(
+                topics.right_info, msgs.CAMERA_INFO, typestore=store
+            ),
+            "left": writer.add_connection(topics.left_image, msgs.IMAGE, typestore=store),
+            "right": writer.add_connection(topics.right_image, msgs.IMAGE, typestore=store),
+        }
+        if with_ground_truth:
+            connections["odom"] = writer.add_connection(
+                topics.ground_truth, msgs.ODOMETRY, typestore=store
+            )
+        right_intrinsics = right_projection[:, :3]
+        for frame in tqdm(frames, total=total, desc=f"writing {out.name}", unit="frame"):
+            height, width = frame.left.shape[:2]
+            stamp = frame.stamp_ns
+            left_projection = np.hstack([frame.intrinsics, np.zeros((3, 1))])
+            messages = [
+                (
+                    "left_info",
+                    msgs.CAMERA_INFO,
+                    msgs.camera_info_message(
+                        frame.intrinsics, left_projection, width, height, stamp, msgs.LEFT_FRAME_ID
+                    ),
+                ),
+                (
+                    "right_info",
+                    msgs.CAMERA_INFO,
+                    msgs.camera_info_message(
+                        right_intrinsics,
+                        right_projection,
+                        width,
+                        height,
+                        stamp,
+                        msgs.RIGHT_FRAME_ID,
+                    ),
+                ),
+                ("left", msgs.IMAGE, msgs.image_message(frame.left, stamp, msgs.LEFT_FRAME_ID)),
+                (
+                    "right",
+                    msgs.IMAGE,
+                    msgs.image_message(frame.right, stamp, msgs.RIGHT_FRAME_ID),
+                ),
+            ]
+            if with_ground_truth:
+                if frame.gt_pose is None:
+                    raise DataError(f"frame {frame.index} has no ground-truth pose")
+                messages.append(
+                    (
+                        "odom",
+                        msgs.ODOMETRY,
+                        msgs.odometry_message(
+                            frame.gt_pose, stamp, msgs.GROUND_TRUTH_FRAME_ID, msgs.LEFT_FRAME_ID
+                        ),
+                    )
+                )
+            for key, msgtype, message in messages:
+                writer.write(connections[key], stamp, store.serialize_cdr(message, msgtype))
+            written += 1
+        writer.close()
+    except BaseException:
+        writer.abort()
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    return written
+
+
+def convert(
+    root: str | Path,
+    sequence: str,
+    out: str | Path,
+    storage: str = "mcap",
+    topics: StereoTopics | None = None,
+    start_time_s: float = 0.0,
+) -> int:
+    """Convert one KITTI sequence; return the number of stereo frames written."""
+    kitti = KittiSequence(root, sequence)
+    offset_ns = int(round(start_time_s * 1e9))
+
+    def shifted() -> Iterable[StereoFrame]:
+        for frame in kitti.frames():
+            frame.stamp_ns += offset_ns
+            yield frame
+
+    return write_stereo_bag(
+        out,
+        shifted(),
+        kitti.calibration.right_projection,
+        storage=storage,
+        topics=topics,
+        with_ground_truth=kitti.poses is not None,
+        total=len(kitti),
+    )
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sganvo-kitti2bag", description="Convert a KITTI odometry sequence to a ROS 2 bag."
+    )
+    parser.add_argument("root", type=Path, help="KITTI odometry root (holds sequences/, poses/)")
+    parser.add_argument("--sequence", required=True, help="sequence number, e.g. 09")
+    parser.add_argument("--out", required=True, type=Path, help="bag folder to create")
+    parser.add_argument("--storage", choices=sorted(STORAGES), default="mcap")
+    parser.add_argument(
+        "--start-time",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="added to times.txt for the stamps (default 0)",
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        count = convert(
+            args.root, args.sequence, args.out, storage=args.storage, start_time_s=args.start_time
+        )
+    except DataError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {count} stereo frames to {args.out} ({args.storage})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

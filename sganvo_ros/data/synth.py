@@ -1,0 +1,155 @@
+"""``sganvo-synth``: a procedural stereo drive written as a KITTI odometry sequence.
+
+Writes ``sequences/XX/{image_2,image_3,depth_2}/NNNNNN.png``, ``calib.txt``, ``times.txt`` and
+``poses/XX.txt`` under ``--out``: the demo's default data, the tests' and the benchmarks'.
+The same seed gives the same files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from sganvo_ros.data.camera_rig import CameraRig, kitti_rig
+from sganvo_ros.data.depth_png import write_depth_png
+from sganvo_ros.data.errors import DataError
+from sganvo_ros.data.kitti import write_calibration, write_rgb
+from sganvo_ros.data.synth_drive import Drive, random_drive, trajectory_drive
+from sganvo_ros.data.synth_sensor import SensorModel
+from sganvo_ros.data.synth_world import SynthWorld
+from sganvo_ros.pose_file import PoseFileError, read_poses, write_poses
+
+LOG = logging.getLogger(__name__)
+
+DEFAULT_RANDOM_FRAMES = 200
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"416x128"`` -> ``(416, 128)`` (width x height)."""
+    width, sep, height = text.lower().partition("x")
+    if not sep or not width.isdigit() or not height.isdigit():
+        raise DataError(f"size {text!r} is not WIDTHxHEIGHT, e.g. 416x128")
+    return int(width), int(height)
+
+
+def right_camera_pose(left_pose: np.ndarray, baseline: float) -> np.ndarray:
+    """``T_world_right``: the right camera sits ``baseline`` along the left camera's x axis."""
+    right = left_pose.copy()
+    right[:3, 3] = left_pose[:3, 3] + baseline * left_pose[:3, 0]
+    return right
+
+
+def make_drive(frames: int | None, seed: int, rig: CameraRig, trajectory: Path | None) -> Drive:
+    if trajectory is None:
+        return random_drive(frames or DEFAULT_RANDOM_FRAMES, seed, rig.rate_hz)
+    try:
+        _, poses = read_poses(trajectory)
+    except PoseFileError as err:
+        raise DataError(str(err)) from None
+    if frames is not None:
+        if frames > len(poses):
+            raise DataError(f"{trajectory}: has {len(poses)} poses, {frames} frames asked for")
+        poses = poses[:frames]
+    return trajectory_drive(poses, rig.rate_hz)
+
+
+def synthesize(
+    out: str | Path,
+    sequence: str = "00",
+    frames: int | None = None,
+    size: tuple[int, int] = (416, 128),
+    seed: int = 0,
+    trajectory: str | Path | None = None,
+    sensor: SensorModel | None = None,
+) -> Path:
+    """Render a drive into the KITTI odometry layout under ``out``; return the sequence folder.
+
+    ``frames`` defaults to the whole ``trajectory``, or 200 frames of a random drive.
+    """
+    out = Path(out)
+    sensor = sensor or SensorModel()
+    folder = out / "sequences" / sequence
+    if folder.exists() and any(folder.iterdir()):
+        raise DataError(f"{folder}: already exists and is not empty")
+    if frames is not None and frames < 1:
+        raise DataError(f"--frames must be at least 1, got {frames}")
+    rig = kitti_rig(*size)
+    drive = make_drive(frames, seed, rig, Path(trajectory) if trajectory else None)
+    world = SynthWorld.build(drive.path, seed, rig.camera_height)
+    gains = sensor.exposures(drive.times, seed)
+    for name in ("image_2", "image_3", "depth_2"):
+        (folder / name).mkdir(parents=True, exist_ok=True)
+    left_p, right_p = rig.projection_matrices()
+    identity = np.hstack([np.eye(3), np.zeros((3, 1))])
+    write_calibration(
+        folder / "calib.txt",
+        {"P0": left_p, "P1": right_p, "P2": left_p, "P3": right_p, "Tr": identity},
+    )
+    (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in drive.times))
+    write_poses(out / "poses" / f"{sequence}.txt", drive.poses)
+    width, height = size
+    for i, pose in enumerate(tqdm(drive.poses, desc=f"rendering {sequence}", unit="frame")):
+        left, depth = world.render(pose, rig.intrinsics, width, height)
+        right, _ = world.render(
+            right_camera_pose(pose, rig.baseline), rig.intrinsics, width, height
+        )
+        name = f"{i:06d}.png"
+        write_rgb(folder / "image_2" / name, sensor.capture(left, gains[i], seed, i, 0))
+        write_rgb(folder / "image_3" / name, sensor.capture(right, gains[i], seed, i, 1))
+        write_depth_png(folder / "depth_2" / name, depth)
+    LOG.info("wrote %d stereo frames to %s", len(drive.poses), folder)
+    return folder
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sganvo-synth",
+        description="Render a procedural stereo drive as a KITTI odometry sequence.",
+    )
+    parser.add_argument("--out", required=True, type=Path, help="KITTI odometry root to write")
+    parser.add_argument("--sequence", default="00", help="sequence number (default 00)")
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        help=f"frames to render (default: the whole trajectory, or {DEFAULT_RANDOM_FRAMES})",
+    )
+    parser.add_argument("--size", default="416x128", help="WIDTHxHEIGHT (default 416x128)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--trajectory", type=Path, default=None, help="KITTI poses file to drive along"
+    )
+    parser.add_argument(
+        "--clean", action="store_true", help="no sensor noise and no exposure drift"
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        sensor = SensorModel(0.0, 0.0) if args.clean else SensorModel()
+        folder = synthesize(
+            args.out,
+            args.sequence,
+            args.frames,
+            parse_size(args.size),
+            args.seed,
+            args.trajectory,
+            sensor,
+        )
+    except (DataError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {folder}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
