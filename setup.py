@@ -22,6 +22,12 @@ setup(
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "vo_node = sganvo_ros.node:main",
+            "sganvo-play = sganvo_ros.play:main",
+            "sganvo-synth = sganvo_ros.data.synth:main",
+            "sganvo-kitti2bag = sganvo_ros.data.kitti2bag:main",
+            "sganvo-eval = sganvo_ros.evaluate.cli:main",
+        ],
     },
 )

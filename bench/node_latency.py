@@ -1,0 +1,207 @@
+"""End-to-end ``vo_node`` throughput and latency over the DDS loop, beside the odometer alone.
+
+A publisher in this process sends stereo frames (a synthetic drive, cycled) at a fixed rate
+with header stamps taken from the wall clock at publish time; ``vo_node`` runs as its own
+process (as deployed); a recorder here notes when each odometry message arrives. Latency is
+``arrival - stamp``: decode, pairing, mailbox, network, publishing and both DDS hops. Frames
+per second counts odometry messages over the time they span. The odometer-only figure is
+``Odometer.step`` in this process with the node's torch thread count. Prints a markdown table.
+
+    .venv/bin/python bench/node_latency.py [--checkpoint C] [--rates 10 30] [--frames 100]
+
+Without ``--checkpoint`` the shipped model is used, or (not installed yet) a randomly
+initialised ``lite`` network, which takes the same time per frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+
+from sganvo_ros.data import StereoTopics, open_stereo_source
+from sganvo_ros.demo import OutputRecorder, start_vo_node, stop_vo_node
+from sganvo_ros.node import shipped_checkpoint
+from sganvo_ros.ros_conversion import (
+    array_to_image,
+    intrinsics_to_camera_info,
+    ns_to_stamp,
+    stamp_to_ns,
+)
+
+
+def _cpu() -> str:
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            return f"{line.split(':', 1)[1].strip()}, {os.cpu_count()} cores"
+    return platform.processor()
+
+
+def _checkpoint(path: str, work: Path) -> tuple[Path, str]:
+    if path:
+        return Path(path), path
+    if shipped_checkpoint().is_file():
+        return shipped_checkpoint(), "shipped model"
+    from sganvo_ros.checkpoint import save_checkpoint
+    from sganvo_ros.model import SGANVO, SGANVOConfig
+
+    config = SGANVOConfig.preset("lite")
+    save_checkpoint(work / "lite.pt", config, SGANVO(config).state_dict())
+    return work / "lite.pt", "lite preset, random weights"
+
+
+class StereoSender:
+    """Publishes a frame's four messages, stamped now."""
+
+    def __init__(self, node, frames) -> None:
+        topics = StereoTopics()
+        qos = QoSProfile(depth=10)
+        self.node = node
+        self.publishers = [
+            node.create_publisher(t, name, qos)
+            for t, name in (
+                (CameraInfo, topics.left_info),
+                (CameraInfo, topics.right_info),
+                (Image, topics.left_image),
+                (Image, topics.right_image),
+            )
+        ]
+        self.frames = frames
+
+    def wait_for_node(self, timeout_s: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not all(p.get_subscription_count() for p in self.publishers):
+            if time.monotonic() > deadline:
+                raise TimeoutError("vo_node did not subscribe")
+            time.sleep(0.02)
+
+    def send(self, i: int) -> int:
+        frame = self.frames[i % len(self.frames)]
+        stamp_ns = time.time_ns()
+        left_header = Header(stamp=ns_to_stamp(stamp_ns), frame_id="camera_color_left")
+        right_header = Header(stamp=ns_to_stamp(stamp_ns), frame_id="camera_color_right")
+        height, width = frame.left.shape[:2]
+        left_info = intrinsics_to_camera_info(frame.intrinsics, width, height, left_header)
+        right_info = intrinsics_to_camera_info(frame.intrinsics, width, height, right_header)
+        p = list(right_info.p)
+        p[3] = -frame.intrinsics[0, 0] * frame.baseline
+        right_info.p = p
+        for publisher, msg in zip(
+            self.publishers,
+            (
+                left_info,
+                right_info,
+                array_to_image(frame.left, "rgb8", left_header),
+                array_to_image(frame.right, "rgb8", right_header),
+            ),
+            strict=True,
+        ):
+            publisher.publish(msg)
+        return stamp_ns
+
+
+def measure_node(sender, recorder, rate_hz: float, count: int) -> dict:
+    """Send ``count`` frames at ``rate_hz``; return throughput, latency and drops."""
+    before = recorder.count("odom")
+    sent: set[int] = set()
+    start = time.monotonic()
+    for i in range(count):
+        target = start + i / rate_hz
+        time.sleep(max(0.0, target - time.monotonic()))
+        sent.add(sender.send(i))
+    deadline = time.monotonic() + 10.0
+    while recorder.count("odom") - before < count and time.monotonic() < deadline:
+        time.sleep(0.05)  # the last frames may still be in the network
+    received = [
+        r for r in recorder.get("odom")[before:] if stamp_to_ns(r.msg.header.stamp) in sent
+    ]
+    latency_ms = np.array(
+        [r.wall_s * 1e3 - stamp_to_ns(r.msg.header.stamp) * 1e-6 for r in received]
+    )
+    span = received[-1].wall_s - received[0].wall_s if len(received) > 1 else float("nan")
+    return {
+        "rate": rate_hz,
+        "sent": count,
+        "received": len(received),
+        "fps": (len(received) - 1) / span,
+        "p50": float(np.percentile(latency_ms, 50)),
+        "p95": float(np.percentile(latency_ms, 95)),
+    }
+
+
+def measure_odometer(checkpoint: Path, frames, threads: int) -> tuple[float, float]:
+    import torch
+
+    from sganvo_ros.odometer import Odometer
+
+    torch.set_num_threads(threads)
+    odometer = Odometer.from_checkpoint(checkpoint)
+    times = []
+    for i in range(60):
+        frame = frames[i % len(frames)]
+        start = time.perf_counter()
+        odometer.step(
+            frame.left, frame.right, frame.intrinsics, (i + 1) * 100_000_000, frame.baseline
+        )
+        times.append(time.perf_counter() - start)
+    times_ms = np.array(times[10:]) * 1e3
+    return float(times_ms.mean()), float(np.percentile(times_ms, 95))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", default="", help="default: the shipped model")
+    parser.add_argument("--rates", type=float, nargs="+", default=[10.0, 30.0], help="Hz")
+    parser.add_argument("--frames", type=int, default=100, help="frames sent per rate")
+    parser.add_argument("--size", default="416x128", help="camera WIDTHxHEIGHT")
+    args = parser.parse_args(argv)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from sganvo_ros.data.synth import parse_size, synthesize
+
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        checkpoint, label = _checkpoint(args.checkpoint, work)
+        synthesize(work / "kitti", "00", 20, parse_size(args.size), 0)
+        frames = list(open_stereo_source(work / "kitti", "00"))
+        recorder = OutputRecorder()
+        node = start_vo_node({"checkpoint": checkpoint, "status_period": 1.0}, work / "node.log")
+        try:
+            sender = StereoSender(
+                rclpy.create_node("bench_sender", context=recorder.context), frames
+            )
+            sender.wait_for_node()
+            measure_node(sender, recorder, 10.0, 20)  # warm-up: first steps are slower
+            results = [measure_node(sender, recorder, r, args.frames) for r in args.rates]
+        finally:
+            stop_vo_node(node)
+            recorder.close()
+        threads = max(1, (os.cpu_count() or 1) - 1)  # vo_node's default torch_threads
+        odometer_mean, odometer_p95 = measure_odometer(checkpoint, frames, threads)
+    print(f"vo_node over DDS, {args.size} stereo, {label}, on {_cpu()}\n")
+    print("| input rate | sent | received | frames/s | latency p50 | latency p95 |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for r in results:
+        print(
+            f"| {r['rate']:.0f} Hz | {r['sent']} | {r['received']} | {r['fps']:.1f} "
+            f"| {r['p50']:.1f} ms | {r['p95']:.1f} ms |"
+        )
+    print(
+        f"\nodometer alone ({threads} torch thread{'s' if threads > 1 else ''}): "
+        f"{odometer_mean:.1f} ms mean, {odometer_p95:.1f} ms p95 per frame "
+        f"({1e3 / odometer_mean:.1f} frames/s)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,259 @@
+"""The one stateful inference path: images in, chained pose and metric depth out.
+
+The node, ``sganvo-eval run`` and the benchmarks all step this class, so a trajectory
+recorded from ROS equals the one computed offline. It owns the network's recurrent state,
+the previous frame and the pose chain ``T_odom_cam_t = T_odom_cam_{t-1} @ T_prev_cur``
+(float64, so long drives do not accumulate float32 round-off). No ROS import here.
+
+State resets follow the paper's temporal window: every ``N`` frames the ConvLSTM states
+and error images return to zero, but the previous image is kept, so the step across the
+reset is still estimated from the two real frames around it and the trajectory never jumps.
+
+The right image, when given, is used for a stereo photometric check: the left disparity
+should map the right image onto the left one; the mean absolute residual of that warp
+grows where depth, and with it the metric scale of the motion, is unreliable. It inflates
+the reported covariance (see :class:`OdometerConfig`). The pose itself comes from the
+left stream alone, as in the paper's monocular test set-up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from sganvo_ros.checkpoint import load_model
+from sganvo_ros.geometry import scale_intrinsics
+from sganvo_ros.model import SGANVO
+
+
+class OdometerInputError(ValueError):
+    """An image, calibration or stamp the odometer cannot use; the text names it."""
+
+
+@dataclass(frozen=True)
+class OdometerConfig:
+    """How the odometer resets its memory and sizes its uncertainty.
+
+    ``reset_every``: -1 resets the recurrent state every ``window`` frames of the model
+    (the paper's N), 0 never resets, k > 0 resets every k frames.
+
+    Covariances are diagonal per step, in the previous camera's optical axes, ordered
+    ``[x, y, z, rx, ry, rz]``: standard deviations ``step_translation_stddev`` (m) and
+    ``step_rotation_stddev`` (rad) per frame, both multiplied by
+    ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given.
+    The pose covariance is the sum of the step covariances rotated into the odometry frame:
+    drift as a random walk from the first frame, growing with every frame since the reset.
+    """
+
+    reset_every: int = -1
+    default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
+    step_translation_stddev: float = 0.05
+    step_rotation_stddev: float = 0.005
+    stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
+
+    def __post_init__(self) -> None:
+        if self.reset_every < -1:
+            raise ValueError(f"reset_every must be -1, 0 or positive, got {self.reset_every}")
+        positive = {
+            "default_baseline": self.default_baseline,
+            "step_translation_stddev": self.step_translation_stddev,
+            "step_rotation_stddev": self.step_rotation_stddev,
+            "stereo_residual_reference": self.stereo_residual_reference,
+        }
+        for name, value in positive.items():
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> OdometerConfig:
+        unknown = sorted(set(data) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(f"unknown OdometerConfig keys: {', '.join(unknown)}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class OdometryEstimate:
+    """What one frame yields; poses are float64 ``T_a_b`` in the optical camera convention."""
+
+    index: int  # frames since the last reset()
+    stamp_ns: int
+    t_odom_cam: np.ndarray  # [4, 4] camera pose in the first frame's camera frame
+    t_prev_cur: np.ndarray  # [4, 4] motion since the previous frame (identity for the first)
+    dt_s: float | None  # seconds since the previous frame; None for the first
+    depth: np.ndarray  # [h, w] float32 metres at the network size
+    intrinsics: np.ndarray  # [3, 3] intrinsics of ``depth`` (network size)
+    stereo_residual: float | None  # None without a right image
+    step_covariance: np.ndarray  # [6, 6] of t_prev_cur, previous camera axes
+    pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
+    hidden_reset: bool  # the reset policy zeroed the recurrent state before this frame
+
+
+class Odometer:
+    """Stateful SGANVO inference over one image stream (batch of one)."""
+
+    def __init__(
+        self, model: SGANVO, config: OdometerConfig | None = None, device: str = "cpu"
+    ) -> None:
+        self.config = config or OdometerConfig()
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.network_height = int(model.config.height)
+        self.network_width = int(model.config.width)
+        window = int(model.config.window)
+        self.reset_every = window if self.config.reset_every == -1 else self.config.reset_every
+        self.reset()
+
+    @classmethod
+    def from_checkpoint(
+        cls, path: str | Path, device: str = "cpu", config: OdometerConfig | None = None
+    ) -> Odometer:
+        """Load a checkpoint (``CheckpointError`` with one clear line when it is bad)."""
+        return cls(load_model(path, device=device), config=config, device=device)
+
+    def reset(self) -> None:
+        """Forget everything: hidden states, previous frame, pose, covariance and stamps."""
+        self._state = self.model.initial_state(1, device=self.device, dtype=torch.float32)
+        self._pose = np.eye(4)
+        self._pose_covariance = np.zeros((6, 6))
+        self._frames_in_window = 0
+        self._last_stamp_ns: int | None = None
+        self._index = 0
+
+    @property
+    def last_stamp_ns(self) -> int | None:
+        return self._last_stamp_ns
+
+    def step(
+        self,
+        left: np.ndarray,
+        right: np.ndarray | None,
+        intrinsics: np.ndarray,
+        stamp_ns: int,
+        baseline: float | None = None,
+    ) -> OdometryEstimate:
+        """Process one stereo frame.
+
+        ``left``/``right``: ``[H, W, 3]`` uint8 RGB at the camera's size (``right`` may be
+        None); ``intrinsics``: the left camera's 3x3 ``K`` at that size; ``stamp_ns`` must
+        increase from frame to frame; ``baseline`` in metres (default from the config).
+        """
+        self._check_inputs(left, right, intrinsics, stamp_ns, baseline)
+        left_t, k_net = self._to_network(left, intrinsics)
+        right_t = None if right is None else self._to_network(right, intrinsics)[0]
+        base = self.config.default_baseline if baseline is None else float(baseline)
+        hidden_reset = self.reset_every > 0 and self._frames_in_window == self.reset_every
+        if hidden_reset:
+            self._state = self.model.reset_hidden(self._state)
+            self._frames_in_window = 0
+        first = self._last_stamp_ns is None
+        with torch.inference_mode():
+            baseline_t = torch.tensor([base], dtype=torch.float32, device=self.device)
+            out, state = self.model.step(left_t, self._state, k_net[None], baseline_t)
+            residual = (
+                None if right_t is None else stereo_residual(left_t, right_t, out.disparities[0])
+            )
+        self._state = state.detach()
+        self._frames_in_window += 1
+        t_prev_cur = np.eye(4) if first else out.t_prev_cur[0].double().cpu().numpy()
+        step_covariance = np.zeros((6, 6)) if first else self._step_covariance(residual)
+        rotation = np.zeros((6, 6))
+        rotation[:3, :3] = rotation[3:, 3:] = self._pose[:3, :3]
+        self._pose_covariance = self._pose_covariance + rotation @ step_covariance @ rotation.T
+        self._pose = self._pose @ t_prev_cur
+        dt_s = None if first else (stamp_ns - self._last_stamp_ns) * 1e-9
+        self._last_stamp_ns = int(stamp_ns)
+        estimate = OdometryEstimate(
+            index=self._index,
+            stamp_ns=int(stamp_ns),
+            t_odom_cam=self._pose.copy(),
+            t_prev_cur=t_prev_cur,
+            dt_s=dt_s,
+            depth=out.depth[0, 0].float().cpu().numpy(),
+            intrinsics=k_net.double().cpu().numpy(),
+            stereo_residual=residual,
+            step_covariance=step_covariance,
+            pose_covariance=self._pose_covariance.copy(),
+            hidden_reset=hidden_reset,
+        )
+        self._index += 1
+        return estimate
+
+    def _to_network(self, image: np.ndarray, intrinsics: np.ndarray):
+        """Resize to the network size and scale ``K`` to match: the only place either happens."""
+        height, width = image.shape[:2]
+        size = (self.network_width, self.network_height)
+        shrinking = self.network_width < width and self.network_height < height
+        resized = cv2.resize(
+            image, size, interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR
+        )
+        tensor = torch.from_numpy(np.ascontiguousarray(resized)).to(self.device)
+        tensor = tensor.permute(2, 0, 1)[None].float().div_(255.0)
+        k = torch.as_tensor(np.asarray(intrinsics, dtype=np.float32), device=self.device)
+        k_net = scale_intrinsics(k, self.network_width / width, self.network_height / height)
+        return tensor, k_net
+
+    def _step_covariance(self, residual: float | None) -> np.ndarray:
+        cfg = self.config
+        factor = 1.0 if residual is None else max(1.0, residual / cfg.stereo_residual_reference)
+        variances = [(cfg.step_translation_stddev * factor) ** 2] * 3 + [
+            (cfg.step_rotation_stddev * factor) ** 2
+        ] * 3
+        return np.diag(variances)
+
+    def _check_inputs(self, left, right, intrinsics, stamp_ns, baseline) -> None:
+        for name, image in (("left", left), ("right", right)):
+            if image is None and name == "right":
+                continue
+            if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
+                raise OdometerInputError(f"{name} image must be a uint8 numpy array")
+            if image.ndim != 3 or image.shape[2] != 3 or min(image.shape[:2]) < 2:
+                raise OdometerInputError(
+                    f"{name} image must be [H, W, 3] RGB with H, W >= 2, got {image.shape}"
+                )
+        if right is not None and right.shape != left.shape:
+            raise OdometerInputError(
+                f"left image {left.shape[1]}x{left.shape[0]} and right image "
+                f"{right.shape[1]}x{right.shape[0]} differ in size"
+            )
+        k = np.asarray(intrinsics, dtype=np.float64)
+        if k.shape != (3, 3) or not np.isfinite(k).all() or k[0, 0] <= 0 or k[1, 1] <= 0:
+            raise OdometerInputError(f"intrinsics must be a finite 3x3 K with fx, fy > 0: {k}")
+        if baseline is not None and not (math.isfinite(baseline) and baseline > 0):
+            raise OdometerInputError(f"baseline must be a positive number of metres: {baseline}")
+        if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
+            raise OdometerInputError(
+                f"stamp {stamp_ns} ns does not follow the previous {self._last_stamp_ns} ns; "
+                "call reset() to start a new sequence"
+            )
+
+
+def stereo_residual(left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor) -> float:
+    """Mean ``|I_left(u, v) - I_right(u - d, v)|`` over pixels whose match lies in the image.
+
+    ``left``/``right``: ``[1, 3, H, W]`` in [0, 1]; ``disparity``: ``[1, 1, h, w]`` as a
+    fraction of the width (the network's output), resized to ``H x W`` if needed.
+    """
+    _, _, height, width = left.shape
+    if disparity.shape[-2:] != (height, width):
+        disparity = F.interpolate(disparity, size=(height, width), mode="bilinear")
+    u = torch.arange(width, dtype=left.dtype, device=left.device).view(1, 1, width)
+    v = torch.arange(height, dtype=left.dtype, device=left.device).view(1, height, 1)
+    u_right = u - disparity[:, 0] * width
+    v_norm = (2.0 * v / (height - 1) - 1.0).expand_as(u_right)
+    grid = torch.stack([2.0 * u_right / (width - 1) - 1.0, v_norm], dim=-1)
+    warped = F.grid_sample(right, grid, mode="bilinear", align_corners=True)
+    inside = (u_right >= 0).unsqueeze(1).to(left.dtype)
+    error = ((left - warped).abs().mean(1, keepdim=True) * inside).sum()
+    return float(error / inside.sum().clamp_min(1.0))

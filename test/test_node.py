@@ -1,0 +1,370 @@
+"""vo_node in this process, fed and recorded over DDS (a domain of its own)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+from vo_testkit import (
+    INTRINSICS,
+    PERIOD_NS,
+    START_NS,
+    Recorder,
+    Spinner,
+    StereoDriver,
+    isolate_ros,
+    make_checkpoint,
+    stereo_messages,
+    texture_frames,
+    tiny_model,
+    wait_until,
+)
+
+from sganvo_ros.node import VoNode, main
+from sganvo_ros.odometer import Odometer, OdometerConfig
+from sganvo_ros.pose_file import read_poses
+from sganvo_ros.ros_conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
+
+pytestmark = pytest.mark.ros
+isolate_ros()
+FRAMES = texture_frames(12)
+WAIT = 30.0
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    return make_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt")
+
+
+@pytest.fixture
+def rig(checkpoint, tmp_path):
+    """Start a vo_node with ``overrides``, a driver and a recorder; yield them."""
+    spinners = []
+    threads = torch.get_num_threads()  # vo_node sets it for the whole process
+
+    def start(**overrides):
+        spinner = Spinner()
+        spinners.append(spinner)
+        values = {"checkpoint": str(checkpoint), "status_period": 0.1, **overrides}
+        node = spinner.add(
+            VoNode(
+                context=spinner.context,
+                parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
+            )
+        )
+        harness = spinner.add(spinner_node(spinner, "harness"))
+        driver = StereoDriver(harness)
+        recorder = Recorder(harness)
+        driver.wait_for_subscribers()
+        return node, driver, recorder, harness, spinner
+
+    yield start
+    for spinner in spinners:
+        spinner.close()
+        assert not spinner.errors, spinner.errors
+    torch.set_num_threads(threads)
+
+
+def spinner_node(spinner, name):
+    import rclpy
+
+    return rclpy.create_node(name, context=spinner.context)
+
+
+def send_and_wait(driver, recorder, frame_indices, stamps=None, **kwargs):
+    """Send frames one at a time, each after the previous one's odometry came back."""
+    for n, i in enumerate(frame_indices):
+        before = recorder.count("odom")
+        stamp = START_NS + i * PERIOD_NS if stamps is None else stamps[n]
+        driver.send(*FRAMES[i], stamp, **kwargs)
+        wait_until(lambda b=before: recorder.count("odom") > b, WAIT, f"odometry of frame {i}")
+
+
+def offline_base_poses(indices, reset_every=-1):
+    odometer = Odometer(tiny_model(), OdometerConfig(reset_every=reset_every))
+    t_base_cam = extrinsic_matrix([0.0, 0.0, 0.0], [-0.5, 0.5, -0.5, 0.5])
+    poses = []
+    for i in indices:
+        left, right = FRAMES[i]
+        estimate = odometer.step(left, right, INTRINSICS, START_NS + i * PERIOD_NS, 0.54)
+        poses.append(camera_to_base(estimate.t_odom_cam, t_base_cam))
+    return np.stack(poses)
+
+
+def test_outputs_carry_the_left_stamp_and_match_the_offline_odometer(rig, tmp_path):
+    node, driver, recorder, _, _ = rig(trajectory_file=str(tmp_path / "trajectory.txt"))
+    send_and_wait(driver, recorder, range(5))
+    wait_until(lambda: recorder.count("depth_info") >= 5, WAIT, "depth camera_info")
+    odometry = recorder.get("odom")
+    stamps = [START_NS + i * PERIOD_NS for i in range(5)]
+    assert [stamp_to_ns(m.header.stamp) for m in odometry] == stamps
+    assert {(m.header.frame_id, m.child_frame_id) for m in odometry} == {("odom", "base_link")}
+    poses = np.stack([pose_to_matrix(m.pose.pose) for m in odometry])
+    np.testing.assert_allclose(poses, offline_base_poses(range(5)), atol=1e-9)
+    np.testing.assert_allclose(poses[0], np.eye(4), atol=1e-12)
+    covariance = np.asarray(odometry[-1].pose.covariance).reshape(6, 6)
+    assert np.all(np.diag(covariance) > 0) and np.allclose(covariance, covariance.T)
+    assert odometry[-1].twist.covariance[0] > 0
+
+    path = recorder.get("path")[-1]
+    assert len(path.poses) == 5 and stamp_to_ns(path.header.stamp) == stamps[-1]
+    depth = recorder.get("depth")[-1]
+    info = recorder.get("depth_info")[-1]
+    assert (depth.encoding, depth.height, depth.width) == ("32FC1", 32, 96)
+    assert depth.header.frame_id == info.header.frame_id == "camera_color_left"
+    assert stamp_to_ns(depth.header.stamp) == stamp_to_ns(info.header.stamp) == stamps[-1]
+    k = np.asarray(info.k).reshape(3, 3)
+    np.testing.assert_allclose(k[0], INTRINSICS[0] * 96 / 160)
+    np.testing.assert_allclose(k[1], INTRINSICS[1] * 32 / 48)
+
+    wait_until(lambda: recorder.latest_status().get("processed") == "5", WAIT, "status")
+    status = recorder.latest_status()
+    assert status["pairs"] == "5" and status["dropped"] == "0"
+    assert float(status["processing_ms_p95"]) > 0
+
+    node.close()  # what shutdown does: the trajectory file appears
+    frames, camera_poses = read_poses(tmp_path / "trajectory.txt")
+    assert list(frames) == list(range(5))
+    t_base_cam = extrinsic_matrix([0.0, 0.0, 0.0], [-0.5, 0.5, -0.5, 0.5])
+    np.testing.assert_allclose(
+        [camera_to_base(p, t_base_cam) for p in camera_poses], poses, atol=1e-8
+    )
+
+
+def test_reset_service_and_a_stamp_going_back_restart_the_trajectory(rig):
+    node, driver, recorder, harness, _ = rig()
+    send_and_wait(driver, recorder, range(3))
+    client = harness.create_client(Trigger, "/vo_node/reset")
+    assert client.wait_for_service(timeout_sec=WAIT)
+    future = client.call_async(Trigger.Request())
+    wait_until(future.done, WAIT, "the reset service")
+    assert future.result().success
+    send_and_wait(driver, recorder, [3, 4])
+    odometry = recorder.get("odom")
+    np.testing.assert_allclose(pose_to_matrix(odometry[3].pose.pose), np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(
+        [pose_to_matrix(m.pose.pose) for m in odometry[3:]],
+        offline_base_poses([3, 4]),
+        atol=1e-9,
+    )
+    assert len(recorder.get("path")[-1].poses) == 2
+
+    # a bag loop: the stamps start over
+    send_and_wait(driver, recorder, [0, 1], stamps=[START_NS, START_NS + PERIOD_NS])
+    odometry = recorder.get("odom")
+    np.testing.assert_allclose(
+        [pose_to_matrix(m.pose.pose) for m in odometry[5:]], offline_base_poses([0, 1]), atol=1e-9
+    )
+    counters = node.status()
+    assert counters["resets_service"] == 1 and counters["resets_stamp_backwards"] == 1
+
+
+def test_pairs_wait_for_camera_info(rig):
+    node, driver, recorder, _, _ = rig()
+    driver.send(*FRAMES[0], START_NS, with_info=False)
+    wait_until(lambda: node.status()["pairs"] == 1, WAIT, "the first pair")
+    assert recorder.count("odom") == 0
+    _, _, left_info, right_info = stereo_messages(*FRAMES[0], START_NS)
+    driver.left_info.publish(left_info)
+    driver.right_info.publish(right_info)
+    wait_until(lambda: recorder.count("odom") == 1, WAIT, "the parked pair's odometry")
+
+
+def test_fallback_calibration_parameters_replace_camera_info(rig):
+    fx, fy, cx, cy = INTRINSICS[0, 0], INTRINSICS[1, 1], INTRINSICS[0, 2], INTRINSICS[1, 2]
+    node, driver, recorder, _, _ = rig(
+        fallback_intrinsics=[fx, fy, cx, cy],
+        fallback_baseline=0.54,
+        publish_depth=False,
+        path_max_length=2,
+    )
+    send_and_wait(driver, recorder, range(3), with_info=False)
+    np.testing.assert_allclose(
+        [pose_to_matrix(m.pose.pose) for m in recorder.get("odom")],
+        offline_base_poses(range(3)),
+        atol=1e-9,
+    )
+    assert recorder.count("depth") == 0
+    path = recorder.get("path")[-1]
+    assert [stamp_to_ns(p.header.stamp) for p in path.poses] == [
+        START_NS + PERIOD_NS,
+        START_NS + 2 * PERIOD_NS,
+    ]
+
+
+def test_depth_every_thins_the_depth_output(rig):
+    node, driver, recorder, _, _ = rig(depth_every=2)
+    send_and_wait(driver, recorder, range(5))
+    wait_until(lambda: recorder.count("depth_info") == 3, WAIT, "depth of frames 0, 2, 4")
+    assert [stamp_to_ns(m.header.stamp) for m in recorder.get("depth")] == [
+        START_NS + i * PERIOD_NS for i in (0, 2, 4)
+    ]
+
+
+def test_missing_checkpoint_is_one_error_line(tmp_path, capfd):
+    missing = tmp_path / "none.pt"
+    assert main(["--ros-args", "-p", f"checkpoint:={missing}"]) == 2
+    lines = [line for line in capfd.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1 and f"checkpoint {missing} not found" in lines[0]
+
+
+def test_a_damaged_checkpoint_is_one_error_line(tmp_path, capfd):
+    damaged = tmp_path / "damaged.pt"
+    damaged.write_bytes(b"not a checkpoint")
+    assert main(["--ros-args", "-p", f"checkpoint:={damaged}"]) == 2
+    lines = [line for line in capfd.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "damaged.pt" in lines[0]
+
+
+def malformed_messages(rng, count, first_stamp_ns):
+    """``count`` messages, each wrong in one way the node must survive, on distinct stamps.
+
+    Stamps are 20 ms apart (twice the pairing tolerance), so no two lone images can pair.
+    """
+    from sensor_msgs.msg import Image
+
+    good_left, good_right = FRAMES[0]
+    height, width = good_left.shape[:2]
+    out = []
+    for k in range(count):
+        stamp = first_stamp_ns + k * 20_000_000
+        left_msg, right_msg, left_info, right_info = stereo_messages(good_left, good_right, stamp)
+        side = rng.choice(["left", "right"])
+        image = left_msg if side == "left" else right_msg
+        kind = rng.choice(
+            [
+                "encoding",
+                "float_image",
+                "nonfinite",
+                "zero_size",
+                "short",
+                "empty",
+                "step",
+                "huge",
+                "size_mismatch",
+                "lone",
+                "bad_left_info",
+                "bad_right_info",
+            ]
+        )
+        if kind == "encoding":
+            image.encoding = str(
+                rng.choice(["yuv422", "16UC1", "bayer_rggb8", "32FC3", "", "jpeg"])
+            )
+        elif kind in ("float_image", "nonfinite"):
+            values = rng.uniform(0.0, 50.0, (height, width)).astype(np.float32)
+            if kind == "nonfinite":
+                values.flat[rng.integers(values.size)] = rng.choice([np.nan, np.inf, -np.inf])
+            image.encoding, image.step, image.data = "32FC1", 4 * width, values.tobytes()
+        elif kind == "zero_size":
+            image.height, image.width = (0, width) if rng.random() < 0.5 else (height, 0)
+        elif kind == "short":
+            image.data = bytes(image.data)[: int(rng.integers(1, image.step * height))]
+        elif kind == "empty":
+            image.data = b""
+        elif kind == "step":
+            image.step = int(rng.integers(0, 3 * width))
+        elif kind == "huge":
+            image.height, image.width = (
+                int(rng.integers(10**5, 2**31)),
+                int(rng.integers(1, 2**20)),
+            )
+            image.step = 3 * image.width
+        elif kind == "size_mismatch":
+            smaller = good_right[: height - 8, : width - 8].copy()
+            if side == "left":
+                out.append(("right", stereo_messages(good_left, smaller, stamp)[1]))
+            else:
+                out.append(("left", stereo_messages(smaller, good_right, stamp)[0]))
+        elif kind == "bad_left_info":
+            left_info.k = [0.0] * 9 if rng.random() < 0.5 else [np.nan] * 9
+            out.append(("left_info", left_info))
+            continue
+        elif kind == "bad_right_info":
+            right_info.p = [float(v) if i != 3 else 0.0 for i, v in enumerate(right_info.p)]
+            out.append(("right_info", right_info))
+            continue
+        assert isinstance(image, Image)
+        out.append((side, image))
+    return out[:count]
+
+
+def test_a_thousand_malformed_messages_change_nothing(rig):
+    """The node survives them, and the valid frames after them give the same odometry."""
+    node, driver, recorder, _, spinner = rig(qos_reliability="reliable", qos_depth=1000)
+    send_and_wait(driver, recorder, range(3))
+    garbage = malformed_messages(np.random.default_rng(6), 1000, START_NS + 3 * PERIOD_NS)
+    assert len(garbage) == 1000
+    received_before = sum(v for k, v in node.status().items() if k.startswith("received"))
+    publishers = {
+        "left": driver.left,
+        "right": driver.right,
+        "left_info": driver.left_info,
+        "right_info": driver.right_info,
+    }
+    for key, msg in garbage:
+        publishers[key].publish(msg)
+
+    def all_received():
+        status = node.status()
+        return sum(v for k, v in status.items() if k.startswith("received")) == (
+            received_before + 1000
+        )
+
+    wait_until(all_received, WAIT, "the node to receive the 1,000 malformed messages")
+    later = [START_NS + (1000 + i) * PERIOD_NS for i in range(4)]
+    send_and_wait(driver, recorder, range(3, 7), stamps=later)
+
+    assert spinner.alive and not spinner.errors and node._worker.is_alive()
+    odometry = recorder.get("odom")
+    assert len(odometry) == 7
+    np.testing.assert_allclose(
+        [pose_to_matrix(m.pose.pose) for m in odometry], offline_base_poses(range(7)), atol=1e-9
+    )
+    status = node.status()
+    assert status["processed"] == 7 and status["internal_errors"] == 0
+    for counter in (
+        "bad_encoding",
+        "bad_buffer",
+        "bad_size",
+        "bad_nonfinite",
+        "bad_calibration",
+        "dropped_size_mismatch",
+        "dropped_unpaired",
+    ):
+        assert status[counter] > 0, counter
+
+
+@pytest.mark.parametrize(
+    ("parameter", "words"),
+    [
+        ("pairing_tolerance:=fast", "parameter pairing_tolerance must be a float, got 'fast'"),
+        ("publish_tf:=1", "parameter publish_tf must be a bool, got 1"),
+        ("qos_reliability:=sometimes", "invalid vo_node parameter(s): qos_reliability"),
+        ("base_to_camera_rotation:=[0.0, 0.0, 0.0, 0.0]", "not all zero"),
+    ],
+)
+def test_bad_parameters_are_one_error_line(checkpoint, capfd, parameter, words):
+    args = ["--ros-args", "-p", f"checkpoint:={checkpoint}", "-p", parameter]
+    assert main(args) == 2
+    lines = [line for line in capfd.readouterr().err.splitlines() if line.strip()]
+    assert len(lines) == 1 and words in lines[0], lines
+
+
+def test_integer_yaml_values_are_accepted_for_floats(rig):
+    node, _, _, _, _ = rig(pairing_tolerance=1, fallback_intrinsics=[100, 100, 80, 24])
+    assert node.settings.pairing_tolerance == 1.0
+    assert node.settings.fallback_intrinsics == [100.0, 100.0, 80.0, 24.0]
+
+
+def test_shipped_config_documents_every_parameter_with_its_default():
+    import yaml
+
+    from sganvo_ros.node import NodeSettings
+
+    config = Path(__file__).resolve().parents[1] / "config" / "vo_node.yaml"
+    parameters = yaml.safe_load(config.read_text())["/**"]["ros__parameters"]
+    assert NodeSettings.from_dict(parameters) == NodeSettings()
+    assert set(parameters) == set(NodeSettings().to_dict())

@@ -1,0 +1,197 @@
+import numpy as np
+import pytest
+import torch
+from vo_testkit import (
+    BASELINE,
+    INTRINSICS,
+    PERIOD_NS,
+    START_NS,
+    TINY_CONFIG,
+    make_checkpoint,
+    synthetic_drive,
+    texture_frames,
+    tiny_model,
+)
+
+from sganvo_ros.data import open_stereo_source
+from sganvo_ros.odometer import Odometer, OdometerConfig, OdometerInputError, stereo_residual
+
+FRAMES = texture_frames(10)
+
+
+def _run(odometer, frames=FRAMES, start=0):
+    return [
+        odometer.step(left, right, INTRINSICS, START_NS + (start + i) * PERIOD_NS, BASELINE)
+        for i, (left, right) in enumerate(frames)
+    ]
+
+
+def _network_input(image):
+    """Return the network-size tensor the odometer feeds, through its own (only) resize."""
+    odometer = Odometer(tiny_model())
+    return odometer._to_network(image, INTRINSICS)
+
+
+def test_first_frame_is_the_origin_and_poses_chain():
+    estimates = _run(Odometer(tiny_model()))
+    assert np.array_equal(estimates[0].t_odom_cam, np.eye(4))
+    assert estimates[0].dt_s is None and estimates[1].dt_s == pytest.approx(0.1)
+    for previous, current in zip(estimates, estimates[1:], strict=False):
+        np.testing.assert_allclose(
+            current.t_odom_cam, previous.t_odom_cam @ current.t_prev_cur, atol=1e-12
+        )
+    assert [e.index for e in estimates] == list(range(len(FRAMES)))
+    depth = estimates[-1].depth
+    assert depth.shape == (TINY_CONFIG.height, TINY_CONFIG.width) and depth.dtype == np.float32
+    assert np.all(np.isfinite(depth)) and np.all(depth > 0)
+
+
+def test_intrinsics_are_scaled_with_the_resize():
+    estimate = _run(Odometer(tiny_model()), FRAMES[:1])[0]
+    sx, sy = TINY_CONFIG.width / FRAMES[0][0].shape[1], TINY_CONFIG.height / FRAMES[0][0].shape[0]
+    expected = INTRINSICS * np.array([[sx, sx, sx], [1, sy, sy], [1, 1, 1]])
+    np.testing.assert_allclose(estimate.intrinsics, expected, rtol=1e-6)
+    tensor, _ = _network_input(FRAMES[0][0])
+    assert tuple(tensor.shape) == (1, 3, TINY_CONFIG.height, TINY_CONFIG.width)
+    assert 0.0 <= float(tensor.min()) and float(tensor.max()) <= 1.0
+
+
+@pytest.fixture(scope="module")
+def drive(tmp_path_factory):
+    """Ten frames of the synthetic drive (sganvo-synth), read back as the node would."""
+    root = synthetic_drive(tmp_path_factory.mktemp("drive"), 10)
+    return list(open_stereo_source(root, "00"))
+
+
+def test_window_reset_keeps_the_motion_across_the_boundary(drive):
+    """Resets every N = 3 frames zero the memory, yet the step across keeps both frames."""
+    model = tiny_model()
+    odometer = Odometer(model, OdometerConfig(reset_every=-1))
+    estimates = [
+        odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in drive
+    ]
+    assert [e.hidden_reset for e in estimates] == [i > 0 and i % 3 == 0 for i in range(10)]
+    k_net = torch.as_tensor(estimates[0].intrinsics, dtype=torch.float32)[None]
+    baseline = torch.tensor([drive[0].baseline], dtype=torch.float32)
+    for k in (3, 6, 9):
+        # the reference: zero memory, but I_{k-1} as the previous frame
+        state = model.initial_state(1)
+        state.previous_image = odometer._to_network(drive[k - 1].left, drive[k - 1].intrinsics)[0]
+        current = odometer._to_network(drive[k].left, drive[k].intrinsics)[0]
+        with torch.inference_mode():
+            out, _ = model.step(current, state, k_net, baseline)
+        np.testing.assert_allclose(
+            estimates[k].t_prev_cur, out.t_prev_cur[0].double().numpy(), atol=1e-6
+        )
+        # a full reset would make this step the identity: the motion was not dropped
+        assert np.linalg.norm(estimates[k].t_prev_cur[:3, 3]) > 1e-6
+        # and the trajectory continues from where it was, it does not restart
+        np.testing.assert_allclose(
+            estimates[k].t_odom_cam,
+            estimates[k - 1].t_odom_cam @ estimates[k].t_prev_cur,
+            atol=1e-12,
+        )
+        assert not np.allclose(estimates[k].t_odom_cam, np.eye(4))
+
+
+def test_never_policy_keeps_the_memory():
+    windowed = _run(Odometer(tiny_model(), OdometerConfig(reset_every=-1)))
+    never = _run(Odometer(tiny_model(), OdometerConfig(reset_every=0)))
+    assert not any(e.hidden_reset for e in never)
+    for k in (0, 1, 2):
+        np.testing.assert_array_equal(windowed[k].t_prev_cur, never[k].t_prev_cur)
+    assert not np.array_equal(windowed[3].t_prev_cur, never[3].t_prev_cur)
+    every_two = _run(Odometer(tiny_model(), OdometerConfig(reset_every=2)))
+    assert [e.hidden_reset for e in every_two][:5] == [False, False, True, False, True]
+
+
+def test_reset_starts_a_new_trajectory():
+    odometer = Odometer(tiny_model())
+    first = _run(odometer, FRAMES[:4])
+    odometer.reset()
+    again = _run(odometer, FRAMES[:4])  # the same stamps again are fine after reset()
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a.t_odom_cam, b.t_odom_cam)
+        np.testing.assert_array_equal(a.pose_covariance, b.pose_covariance)
+    assert again[0].index == 0
+
+
+def test_stereo_residual_inflates_the_covariance():
+    config = OdometerConfig(stereo_residual_reference=0.01)
+    odometer = Odometer(tiny_model(), config)
+    left, right = FRAMES[0]
+    odometer.step(left, right, INTRINSICS, START_NS, BASELINE)
+    estimate = odometer.step(*FRAMES[1], INTRINSICS, START_NS + PERIOD_NS, BASELINE)
+    factor = max(1.0, estimate.stereo_residual / config.stereo_residual_reference)
+    assert 0.0 < estimate.stereo_residual < 1.0 and factor > 1.0
+    expected = np.diag([(0.05 * factor) ** 2] * 3 + [(0.005 * factor) ** 2] * 3)
+    np.testing.assert_allclose(estimate.step_covariance, expected)
+
+    mono = Odometer(tiny_model(), config)
+    mono.step(left, None, INTRINSICS, START_NS, BASELINE)
+    without_right = mono.step(FRAMES[1][0], None, INTRINSICS, START_NS + PERIOD_NS, BASELINE)
+    assert without_right.stereo_residual is None
+    np.testing.assert_allclose(np.diag(without_right.step_covariance)[:3], 0.05**2)
+    # the right image does not change the motion (the pose comes from the left stream)
+    np.testing.assert_array_equal(without_right.t_prev_cur, estimate.t_prev_cur)
+
+
+def test_pose_covariance_grows_as_a_random_walk():
+    estimates = _run(Odometer(tiny_model()), [(left, None) for left, _ in FRAMES])
+    traces = [np.trace(e.pose_covariance) for e in estimates]
+    assert traces[0] == 0.0
+    np.testing.assert_allclose(np.diff(traces), 3 * (0.05**2 + 0.005**2))
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        ({"left": np.zeros((48, 160, 3), np.float32)}, "uint8"),
+        ({"left": np.zeros((48, 160), np.uint8)}, r"\[H, W, 3\]"),
+        ({"right": np.zeros((40, 160, 3), np.uint8)}, "differ in size"),
+        ({"intrinsics": np.zeros((3, 3))}, "fx, fy > 0"),
+        ({"intrinsics": np.full((3, 3), np.nan)}, "finite"),
+        ({"baseline": -0.5}, "baseline"),
+        ({"stamp_ns": START_NS}, "does not follow"),
+    ],
+)
+def test_bad_inputs_raise_a_clear_error(change, words):
+    odometer = Odometer(tiny_model())
+    odometer.step(*FRAMES[0], INTRINSICS, START_NS, BASELINE)
+    args = {
+        "left": FRAMES[1][0],
+        "right": FRAMES[1][1],
+        "intrinsics": INTRINSICS,
+        "stamp_ns": START_NS + PERIOD_NS,
+        "baseline": BASELINE,
+        **change,
+    }
+    with pytest.raises(OdometerInputError, match=words):
+        odometer.step(**args)
+
+
+def test_checkpoint_loading_gives_the_same_estimates(tmp_path):
+    path = make_checkpoint(tmp_path / "tiny.pt")
+    loaded = _run(Odometer.from_checkpoint(path), FRAMES[:4])
+    direct = _run(Odometer(tiny_model()), FRAMES[:4])
+    for a, b in zip(loaded, direct, strict=True):
+        np.testing.assert_array_equal(a.t_odom_cam, b.t_odom_cam)
+
+
+def test_config_round_trips_and_rejects_unknown_keys():
+    config = OdometerConfig(reset_every=5, default_baseline=0.3)
+    assert OdometerConfig.from_dict(config.to_dict()) == config
+    with pytest.raises(ValueError, match="unknown OdometerConfig keys: window"):
+        OdometerConfig.from_dict({"window": 3})
+    with pytest.raises(ValueError, match="reset_every"):
+        OdometerConfig(reset_every=-2)
+
+
+def test_stereo_residual_vanishes_for_the_true_disparity():
+    smooth = torch.nn.functional.avg_pool2d(torch.rand(1, 3, 32, 104), 3, 1, 1)
+    left, shift = smooth[..., :96], 5
+    right = smooth[..., shift : 96 + shift]  # a point at left u is at u - 5 in the right view
+    disparity = torch.full((1, 1, 32, 96), shift / 96)
+    assert stereo_residual(left, right, disparity) < 1e-5
+    assert stereo_residual(left, right, torch.zeros_like(disparity)) > 0.01
+    assert stereo_residual(left, right, 2 * disparity) > 0.01
