@@ -158,8 +158,19 @@ def inverse_warp(
     float validity mask ``[B, 1, H, W]``: 1 where ``p'`` lies inside the source image and in
     front of its camera.
     """
-    batch, _, height, width = source.shape
     points = transform_points(t_source_target, backproject(target_depth, intrinsics))
+    return sample_projected(source, points, intrinsics)
+
+
+def sample_projected(
+    source: torch.Tensor, points: torch.Tensor, intrinsics: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sample ``source`` where points ``[B, 3, H*W]`` of its camera project (see inverse_warp).
+
+    Split out so callers that move the same points many times (the motion refinement)
+    back-project once.
+    """
+    batch, _, height, width = source.shape
     pixels, in_front = project(points, intrinsics)
     u = pixels[:, 0].reshape(batch, height, width)
     v = pixels[:, 1].reshape(batch, height, width)

@@ -139,6 +139,10 @@ class NodeSettings:
     reset_every: int = field(
         default=-1, **_doc("reset the recurrent state every k frames; -1 = model window, 0 never")
     )
+    refine_iterations: int = field(
+        default=8, **_doc("photometric refinement iterations per level; 0 = raw network motion")
+    )
+    refine_levels: int = field(default=3, **_doc("pyramid levels of the motion refinement"))
     path_max_length: int = field(default=1000, **_doc("poses kept in path; 0 = all"))
     publish_depth: bool = field(default=True, **_doc("publish depth/image and camera_info"))
     depth_every: int = field(default=1, **_doc("publish depth for every k-th frame"))
@@ -199,6 +203,8 @@ class NodeSettings:
     def odometer_config(self) -> OdometerConfig:
         return OdometerConfig(
             reset_every=self.reset_every,
+            refine_iterations=self.refine_iterations,
+            refine_levels=self.refine_levels,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,

@@ -9,6 +9,11 @@ State resets follow the paper's temporal window: every ``N`` frames the ConvLSTM
 and error images return to zero, but the previous image is kept, so the step across the
 reset is still estimated from the two real frames around it and the trajectory never jumps.
 
+Each frame's motion from the pose network is refined by direct photometric alignment
+under the network's own depth (:mod:`sganvo_ros.motion_refinement`), unless
+``refine_iterations`` is 0: the network gives the start and the metric scale, the
+alignment the precision.
+
 The right image, when given, is used for a stereo photometric check: the left disparity
 should map the right image onto the left one; the mean absolute residual of that warp
 grows where depth, and with it the metric scale of the motion, is unreliable. It inflates
@@ -32,6 +37,7 @@ import torch.nn.functional as F
 from sganvo_ros.checkpoint import load_model
 from sganvo_ros.geometry import scale_intrinsics
 from sganvo_ros.model import SGANVO
+from sganvo_ros.motion_refinement import RefinementConfig, refine_motion
 
 
 class OdometerInputError(ValueError):
@@ -51,9 +57,14 @@ class OdometerConfig:
     ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given.
     The pose covariance is the sum of the step covariances rotated into the odometry frame:
     drift as a random walk from the first frame, growing with every frame since the reset.
+
+    ``refine_iterations`` / ``refine_levels``: Gauss-Newton iterations per pyramid level and
+    pyramid levels of the photometric motion refinement; 0 iterations = the raw network.
     """
 
     reset_every: int = -1
+    refine_iterations: int = 8
+    refine_levels: int = 3
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
@@ -62,6 +73,7 @@ class OdometerConfig:
     def __post_init__(self) -> None:
         if self.reset_every < -1:
             raise ValueError(f"reset_every must be -1, 0 or positive, got {self.reset_every}")
+        self.refinement()  # validates the refinement fields
         positive = {
             "default_baseline": self.default_baseline,
             "step_translation_stddev": self.step_translation_stddev,
@@ -71,6 +83,9 @@ class OdometerConfig:
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
+
+    def refinement(self) -> RefinementConfig:
+        return RefinementConfig(iterations=self.refine_iterations, levels=self.refine_levels)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -113,6 +128,7 @@ class Odometer:
         self.network_width = int(model.config.width)
         window = int(model.config.window)
         self.reset_every = window if self.config.reset_every == -1 else self.config.reset_every
+        self.refinement = self.config.refinement()
         self.reset()
 
     @classmethod
@@ -158,15 +174,21 @@ class Odometer:
             self._state = self.model.reset_hidden(self._state)
             self._frames_in_window = 0
         first = self._last_stamp_ns is None
+        previous_image = self._state.previous_image
         with torch.inference_mode():
             baseline_t = torch.tensor([base], dtype=torch.float32, device=self.device)
             out, state = self.model.step(left_t, self._state, k_net[None], baseline_t)
             residual = (
                 None if right_t is None else stereo_residual(left_t, right_t, out.disparities[0])
             )
+            motion = out.t_prev_cur[0]
+            if not first:
+                motion, _ = refine_motion(
+                    previous_image, left_t, out.depth, motion, k_net, self.refinement
+                )
         self._state = state.detach()
         self._frames_in_window += 1
-        t_prev_cur = np.eye(4) if first else out.t_prev_cur[0].double().cpu().numpy()
+        t_prev_cur = np.eye(4) if first else motion.double().cpu().numpy()
         step_covariance = np.zeros((6, 6)) if first else self._step_covariance(residual)
         rotation = np.zeros((6, 6))
         rotation[:3, :3] = rotation[3:, 3:] = self._pose[:3, :3]

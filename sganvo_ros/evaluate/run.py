@@ -86,6 +86,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="reset the recurrent state every k frames; -1 = the model's window, 0 = never",
     )
     parser.add_argument(
+        "--refine-iterations",
+        type=int,
+        help="photometric motion refinement iterations per level (default: the odometer's); "
+        "0 = the raw network",
+    )
+    parser.add_argument(
         "--depth-every", type=int, default=1, help="write a depth PNG every k frames"
     )
     parser.add_argument(
@@ -105,8 +111,13 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--depth-every must be >= 1, got {args.depth_every}")
     name = args.bag.stem if args.sequence is None else f"{args.bag.name}_{args.sequence}"
     out = args.out or Path("runs") / f"eval_{name}"
+    refinement = (
+        {} if args.refine_iterations is None else {"refine_iterations": args.refine_iterations}
+    )
     odometer = Odometer.from_checkpoint(
-        args.checkpoint, args.device, OdometerConfig(reset_every=args.reset_every)
+        args.checkpoint,
+        args.device,
+        OdometerConfig(reset_every=args.reset_every, **refinement),
     )
     kitti = (
         KittiSequence(args.bag, args.sequence)

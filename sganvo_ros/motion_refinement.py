@@ -1,0 +1,186 @@
+"""Direct photometric refinement of the network's frame-to-frame motion.
+
+Why: a pose network regresses motion in one shot and its rotation error accumulates fast,
+while the depth network's output already defines a photometric cost that the motion must
+minimise: the same ``I_t ≈ I_{t-1}(K T_prev_cur d_t K^-1 p)`` the network was trained on.
+A few Gauss-Newton steps of direct image alignment (as in DSO and D3VO), started from the
+network's motion and using the network's own depth of the current frame, find the motion
+that best explains the two images under that depth. The network gives the starting point
+(large motions, low texture) and the metric depth (so the scale); the alignment gives the
+precision. The refined motion is kept only when it lowers the photometric error.
+
+Coarse to fine over an image pyramid, on grey images, with Huber weights so occlusions and
+moving objects count less. The Jacobian is analytic, for a left perturbation
+``T <- exp(delta) T`` of ``T_prev_cur``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+from sganvo_ros.geometry import (
+    backproject,
+    inverse_warp,
+    pose_vec_to_mat,
+    sample_projected,
+    scale_intrinsics,
+    transform_points,
+)
+
+
+@dataclass(frozen=True)
+class RefinementConfig:
+    """Gauss-Newton settings; ``iterations = 0`` turns the refinement off."""
+
+    iterations: int = 8  # per pyramid level
+    levels: int = 3  # pyramid levels, each half the size of the one below
+    huber_delta: float = 0.04  # grey-level residual (images in [0, 1]) where weights fall off
+    max_depth_m: float = 60.0  # farther pixels constrain rotation only weakly; leave them out
+    damping: float = 1e-4  # Levenberg-Marquardt damping, relative to the Hessian diagonal
+    converged: float = 1e-5  # stop a level once an increment moves no entry more than this
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0 or self.levels < 1:
+            raise ValueError(f"refinement needs iterations >= 0 and levels >= 1, got {self}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RefinementConfig:
+        unknown = sorted(set(data) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(f"unknown RefinementConfig keys: {', '.join(unknown)}")
+        return cls(**data)
+
+
+def _grey(image: torch.Tensor) -> torch.Tensor:
+    return image.mean(dim=1, keepdim=True)
+
+
+def _gradients(image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Central differences in pixels (one-sided at the border)."""
+    padded = F.pad(image, (1, 1, 1, 1), mode="replicate")
+    gx = 0.5 * (padded[..., 1:-1, 2:] - padded[..., 1:-1, :-2])
+    gy = 0.5 * (padded[..., 2:, 1:-1] - padded[..., :-2, 1:-1])
+    return gx, gy
+
+
+def _pyramid(image: torch.Tensor, levels: int) -> list[torch.Tensor]:
+    out = [image]
+    for _ in range(levels - 1):
+        out.append(F.avg_pool2d(out[-1], 2))
+    return out
+
+
+def photometric_error(
+    previous: torch.Tensor,
+    current: torch.Tensor,
+    depth: torch.Tensor,
+    t_prev_cur: torch.Tensor,
+    intrinsics: torch.Tensor,
+    config: RefinementConfig,
+) -> float:
+    """Mean Huber cost of ``|I_t - I_{t-1}(warp)|`` over valid pixels (grey, full size)."""
+    pose = t_prev_cur[None].to(depth.dtype)
+    warped, valid = inverse_warp(_grey(previous), depth, pose, intrinsics[None])
+    valid = valid * (depth < config.max_depth_m).to(valid.dtype)
+    residual = (warped - _grey(current)).abs()
+    delta = config.huber_delta
+    cost = torch.where(residual < delta, 0.5 * residual**2, delta * (residual - 0.5 * delta))
+    return float((cost * valid).sum() / valid.sum().clamp_min(1.0))
+
+
+def _gauss_newton_step(
+    source: torch.Tensor,
+    target: torch.Tensor,
+    points: torch.Tensor,
+    t_prev_cur: torch.Tensor,
+    intrinsics: torch.Tensor,
+    config: RefinementConfig,
+) -> torch.Tensor | None:
+    """One damped Gauss-Newton increment ``exp(delta)`` of ``t_prev_cur`` at one level.
+
+    ``points``: the current frame's back-projected pixels ``[3, h*w]`` (far ones removed by
+    a zero depth); ``source``: the previous grey image stacked with its x and y gradients.
+    """
+    moved = transform_points(t_prev_cur[None].to(points.dtype), points[None])
+    warped, valid = sample_projected(source, moved, intrinsics[None])
+    x, y, z = moved[0]
+    keep = (valid.flatten() > 0) & (points[2] > 0)
+    if int(keep.sum()) < 60:
+        return None
+    intensity, gx, gy = warped[0].reshape(3, -1)[:, keep]
+    x, y, z = x[keep], y[keep], z[keep]
+    fx, fy = intrinsics[0, 0], intrinsics[1, 1]
+    inv_z = 1.0 / z
+    ju = torch.stack(
+        [fx * inv_z, 0 * z, -fx * x * inv_z**2, -fx * x * y * inv_z**2,
+         fx * (1 + x**2 * inv_z**2), -fx * y * inv_z],
+        dim=-1,
+    )  # fmt: skip
+    jv = torch.stack(
+        [0 * z, fy * inv_z, -fy * y * inv_z**2, -fy * (1 + y**2 * inv_z**2),
+         fy * x * y * inv_z**2, fy * x * inv_z],
+        dim=-1,
+    )  # fmt: skip
+    jacobian = (gx[:, None] * ju + gy[:, None] * jv).double()
+    residual = (intensity - target.flatten()[keep]).double()
+    weight = torch.clamp(config.huber_delta / residual.abs().clamp_min(1e-12), max=1.0)
+    hessian = jacobian.T @ (weight[:, None] * jacobian)
+    gradient = jacobian.T @ (weight * residual)
+    hessian = hessian + config.damping * torch.diag(hessian.diagonal()) + 1e-9 * torch.eye(6)
+    delta = -torch.linalg.solve(hessian, gradient)
+    if not torch.isfinite(delta).all():
+        return None
+    return pose_vec_to_mat(delta)
+
+
+def refine_motion(
+    previous: torch.Tensor,
+    current: torch.Tensor,
+    depth: torch.Tensor,
+    t_prev_cur: torch.Tensor,
+    intrinsics: torch.Tensor,
+    config: RefinementConfig,
+) -> tuple[torch.Tensor, bool]:
+    """Refine ``t_prev_cur`` ``[4, 4]``; returns it and whether the refinement was kept.
+
+    A kept refinement comes back as float64.
+    ``previous``/``current``: ``[1, 3, H, W]`` in [0, 1]; ``depth``: ``[1, 1, H, W]`` metres
+    of the current frame; ``intrinsics``: ``[3, 3]`` at that size.
+    """
+    if config.iterations == 0:
+        return t_prev_cur, False
+    start_cost = photometric_error(previous, current, depth, t_prev_cur, intrinsics, config)
+    previous_grey, current_grey = _grey(previous), _grey(current)
+    sources = []
+    for image in _pyramid(previous_grey, config.levels):
+        gx, gy = _gradients(image)
+        sources.append(torch.cat([image, gx, gy], dim=1))
+    targets = _pyramid(current_grey, config.levels)
+    depths = _pyramid(depth, config.levels)
+    estimate = t_prev_cur.double()  # float64, so composing increments keeps R orthonormal
+    for level in reversed(range(config.levels)):
+        scale = 0.5**level
+        k_level = scale_intrinsics(intrinsics, scale, scale)
+        near = torch.where(depths[level] < config.max_depth_m, depths[level], 0.0)
+        points = backproject(near, k_level[None])[0]
+        for _ in range(config.iterations):
+            update = _gauss_newton_step(
+                sources[level], targets[level], points, estimate, k_level, config
+            )
+            if update is None:
+                break
+            estimate = update @ estimate
+            if (update - torch.eye(4, dtype=update.dtype)).abs().max() < config.converged:
+                break
+    end_cost = photometric_error(previous, current, depth, estimate, intrinsics, config)
+    if end_cost < start_cost:
+        return estimate, True
+    return t_prev_cur, False
