@@ -39,6 +39,8 @@
                               # refinement of each frame's motion under the network's depth;
                               # 0 = the pose network's motion as it is
     refine_levels: 3          # pyramid levels of that refinement
+    refine_finest_level: 1    # last level aligned: 1 = half size (10 frames/s on 2 CPU cores),
+                              # 0 = full size (about 60 ms more a frame there, a little better)
     path_max_length: 1000     # poses kept in the path message; 0 = all
     trajectory_file: ""       # KITTI-format camera trajectory written on shutdown ("" = none),
                               # for sganvo-eval; the 13-number indexed form if frames were dropped

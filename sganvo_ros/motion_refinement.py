@@ -39,13 +39,14 @@ class RefinementConfig:
 
     iterations: int = 8  # per pyramid level
     levels: int = 3  # pyramid levels, each half the size of the one below
+    finest_level: int = 0  # the last level aligned: 0 = full size, 1 = half size (faster)
     huber_delta: float = 0.04  # grey-level residual (images in [0, 1]) where weights fall off
     max_depth_m: float = 60.0  # farther pixels constrain rotation only weakly; leave them out
     damping: float = 1e-4  # Levenberg-Marquardt damping, relative to the Hessian diagonal
     converged: float = 1e-5  # stop a level once an increment moves no entry more than this
 
     def __post_init__(self) -> None:
-        if self.iterations < 0 or self.levels < 1:
+        if self.iterations < 0 or self.levels < 1 or not 0 <= self.finest_level < self.levels:
             raise ValueError(f"refinement needs iterations >= 0 and levels >= 1, got {self}")
 
     def to_dict(self) -> dict[str, Any]:
@@ -166,7 +167,7 @@ def refine_motion(
     targets = _pyramid(current_grey, config.levels)
     depths = _pyramid(depth, config.levels)
     estimate = t_prev_cur.double()  # float64, so composing increments keeps R orthonormal
-    for level in reversed(range(config.levels)):
+    for level in reversed(range(config.finest_level, config.levels)):
         scale = 0.5**level
         k_level = scale_intrinsics(intrinsics, scale, scale)
         near = torch.where(depths[level] < config.max_depth_m, depths[level], 0.0)

@@ -143,6 +143,9 @@ class NodeSettings:
         default=8, **_doc("photometric refinement iterations per level; 0 = raw network motion")
     )
     refine_levels: int = field(default=3, **_doc("pyramid levels of the motion refinement"))
+    refine_finest_level: int = field(
+        default=1, **_doc("last refinement level: 0 = full size, 1 = half size (faster)")
+    )
     path_max_length: int = field(default=1000, **_doc("poses kept in path; 0 = all"))
     publish_depth: bool = field(default=True, **_doc("publish depth/image and camera_info"))
     depth_every: int = field(default=1, **_doc("publish depth for every k-th frame"))
@@ -205,6 +208,7 @@ class NodeSettings:
             reset_every=self.reset_every,
             refine_iterations=self.refine_iterations,
             refine_levels=self.refine_levels,
+            refine_finest_level=self.refine_finest_level,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,

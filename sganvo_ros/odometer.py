@@ -58,13 +58,16 @@ class OdometerConfig:
     The pose covariance is the sum of the step covariances rotated into the odometry frame:
     drift as a random walk from the first frame, growing with every frame since the reset.
 
-    ``refine_iterations`` / ``refine_levels``: Gauss-Newton iterations per pyramid level and
-    pyramid levels of the photometric motion refinement; 0 iterations = the raw network.
+    ``refine_iterations`` / ``refine_levels`` / ``refine_finest_level``: Gauss-Newton
+    iterations per pyramid level, pyramid levels, and the last level aligned (1 = half size,
+    which keeps a 2-core CPU at 10 frames/s; 0 = full size, a little more accurate) of the
+    photometric motion refinement; 0 iterations = the raw network.
     """
 
     reset_every: int = -1
     refine_iterations: int = 8
     refine_levels: int = 3
+    refine_finest_level: int = 1
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
@@ -85,7 +88,11 @@ class OdometerConfig:
                 raise ValueError(f"{name} must be a positive number, got {value}")
 
     def refinement(self) -> RefinementConfig:
-        return RefinementConfig(iterations=self.refine_iterations, levels=self.refine_levels)
+        return RefinementConfig(
+            iterations=self.refine_iterations,
+            levels=self.refine_levels,
+            finest_level=self.refine_finest_level,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
