@@ -1,0 +1,79 @@
+"""A run's two checkpoints, ``last.pt`` (to resume) and ``best.pt`` (to ship), in its folder.
+
+Both go through :func:`sganvo_ros.checkpoint.save_checkpoint`, which writes a temporary file
+and renames it, so a crash or SIGKILL mid-write leaves the previous checkpoint intact. The
+``training`` part of ``last.pt`` holds everything an exact resume needs: optimiser and
+scheduler states, the iteration counters, where in the epoch's window order the run stood,
+and every rank's random-generator states (see :mod:`sganvo_ros.train.rng`).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from sganvo_ros.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from sganvo_ros.model import SGANVOConfig
+
+LOGGER = logging.getLogger(__name__)
+LAST = "last.pt"
+BEST = "best.pt"
+
+
+class ResumeError(ValueError):
+    """``--resume`` cannot continue this run (no checkpoint, or a different network)."""
+
+
+class RunCheckpoints:
+    """Writes and finds the checkpoints of the run in ``out_dir``."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = out_dir
+        self.last_path = out_dir / LAST
+        self.best_path = out_dir / BEST
+
+    def save(
+        self,
+        which: str,
+        model_config: SGANVOConfig,
+        model_state: dict[str, Any],
+        critic_state: dict[str, Any],
+        training: dict[str, Any],
+    ) -> Path:
+        """Atomically write ``last`` or ``best``; return its path."""
+        path = self.last_path if which == "last" else self.best_path
+        save_checkpoint(path, model_config, model_state, critic_state, training)
+        LOGGER.debug("wrote %s at iteration %d", path, training.get("iteration", -1))
+        return path
+
+    def load_for_resume(self, model_config: SGANVOConfig) -> Checkpoint:
+        """Return ``last.pt``, checking it was written for the same network."""
+        if not self.last_path.exists():
+            raise ResumeError(f"{self.last_path}: no checkpoint to resume from")
+        checkpoint = load_checkpoint(self.last_path)
+        if not checkpoint.training or "iteration" not in checkpoint.training:
+            raise ResumeError(f"{self.last_path}: holds no training state (an exported model?)")
+        if checkpoint.config.to_dict() != model_config.to_dict():
+            changed = sorted(
+                key
+                for key, value in model_config.to_dict().items()
+                if checkpoint.config.to_dict().get(key) != value
+            )
+            raise ResumeError(
+                f"{self.last_path}: written for a different network (changed: "
+                f"{', '.join(changed)}); resume with the run's own config"
+            )
+        return checkpoint
+
+
+def export_model(source: str | Path, target: str | Path) -> Path:
+    """Write ``source``'s generators alone (no critics, no training state) to ``target``.
+
+    What inference needs is a fraction of a training checkpoint: critics and Adam moments
+    triple its size. The result loads with :func:`sganvo_ros.checkpoint.load_model`.
+    """
+    checkpoint = load_checkpoint(source)
+    target = Path(target)
+    save_checkpoint(target, checkpoint.config, checkpoint.model_state)
+    return target

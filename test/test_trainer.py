@@ -1,0 +1,228 @@
+"""The trainer: exact resume, signals, SIGKILL, non-finite losses, bad bags, logs."""
+
+import logging
+import math
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import torch
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from train_testkit import PYTHON, make_drives, subprocess_env, tiny_config, write_config
+
+from sganvo_ros.checkpoint import load_checkpoint, load_model
+from sganvo_ros.data.errors import DataError
+from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.data.kitti2bag import write_stereo_bag
+from sganvo_ros.data.topics import StereoTopics
+from sganvo_ros.train import trainer as trainer_module
+from sganvo_ros.train.checkpointing import ResumeError, export_model
+from sganvo_ros.train.cli import main
+from sganvo_ros.train.config import TrainConfig
+from sganvo_ros.train.distributed import init_distributed
+from sganvo_ros.train.logging_sinks import read_scalars
+from sganvo_ros.train.train_data import TrainingWindows
+from sganvo_ros.train.trainer import NonFiniteLossError, Trainer
+
+# 14 windows of 3 frames in the training bag: 3 batches of 4 per epoch.
+BATCH = {"batch_size": 4}
+
+
+@pytest.fixture(scope="module")
+def drives(tmp_path_factory):
+    return make_drives(tmp_path_factory.mktemp("drives"))
+
+
+def _config(drives, out, **sections):
+    data = {**BATCH, **sections.pop("data", {})}
+    return TrainConfig.from_dict(tiny_config(drives, out, data=data, **sections))
+
+
+def _train_series(out):
+    series = read_scalars(out / "scalars.csv")
+    return {
+        tag: values
+        for tag, values in series.items()
+        if tag.startswith(("train/", "val/")) and tag != "train/windows_per_s"
+    }
+
+
+def test_resume_repeats_the_uninterrupted_run_exactly(drives, tmp_path):
+    kitti = {"val_kitti": [{"path": str(drives["kitti"]), "sequence": "01"}]}
+    whole = _config(drives, tmp_path / "whole", data=kitti, optim={"epochs": 2})
+    result = Trainer(whole).run()
+    assert result.status == "finished" and result.iteration == 6
+
+    split = _config(drives, tmp_path / "split", data=kitti, optim={"epochs": 2})
+    first = Trainer(split).run(stop_at_iteration=4)  # stops inside the second epoch
+    assert (first.status, first.iteration, first.epoch) == ("stopped", 4, 1)
+    second = Trainer(split, resume=True).run()
+    assert (second.status, second.iteration) == ("finished", 6)
+
+    expected, got = _train_series(tmp_path / "whole"), _train_series(tmp_path / "split")
+    assert [step for step, _ in got["train/g_total"]] == [1, 2, 3, 4, 5, 6]
+    assert got == expected
+    assert {"val/ate", "val/snippet_ate", "val/abs_rel", "val/delta_1.25"} <= set(got)
+    end_whole = load_checkpoint(tmp_path / "whole" / "last.pt")
+    end_split = load_checkpoint(tmp_path / "split" / "last.pt")
+    for name, tensor in end_whole.model_state.items():
+        assert torch.equal(tensor, end_split.model_state[name]), name
+
+    best = load_model(tmp_path / "whole" / "best.pt")
+    assert best.config.width == 96
+    exported = export_model(tmp_path / "whole" / "best.pt", tmp_path / "model.pt")
+    assert load_checkpoint(exported).training is None
+    assert exported.stat().st_size < (tmp_path / "whole" / "best.pt").stat().st_size / 2
+    assert load_model(exported).config == best.config
+    events = EventAccumulator(str(tmp_path / "whole" / "tensorboard"))
+    events.Reload()
+    tags = events.Tags()
+    assert {"images/input", "images/reconstruction", "images/error", "images/depth"} <= set(
+        tags["images"]
+    )
+    assert "train/g_total" in tags["scalars"] and "val/ate" in tags["scalars"]
+
+    narrower = tiny_config(drives, tmp_path / "split", data=BATCH)
+    narrower["model"]["overrides"]["width"] = 64
+    with pytest.raises(ResumeError, match="different network.*width"):
+        Trainer(TrainConfig.from_dict(narrower), resume=True)
+
+
+def _start(config_path, out):
+    return subprocess.Popen(
+        [PYTHON, "-m", "sganvo_ros.train", "--config", str(config_path)],
+        env=subprocess_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _wait_for_step(process, csv_path, step, timeout_s=120.0):
+    """Return the last training step logged once it reaches ``step``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert process.poll() is None, process.communicate()
+        if csv_path.exists():
+            steps = [
+                int(line.split(",")[0])
+                for line in csv_path.read_text().splitlines()[1:]
+                if ",train/g_total," in line
+            ]
+            if steps and steps[-1] >= step:
+                return steps[-1]
+        time.sleep(0.05)
+    process.kill()
+    raise AssertionError(f"no step {step} within {timeout_s} s")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_signals_save_and_exit_cleanly(drives, tmp_path, signum):
+    out = tmp_path / "run"
+    config = tiny_config(drives, out, data={**BATCH, "val_bags": []}, optim={"epochs": 50})
+    process = _start(write_config(tmp_path / "c.yaml", config), out)
+    _wait_for_step(process, out / "scalars.csv", 2)
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 128 + signum, stderr
+    assert "Traceback" not in stderr and signum.name in stderr
+    logged = max(s for s, _ in read_scalars(out / "scalars.csv")["train/g_total"])
+    assert load_checkpoint(out / "last.pt").training["iteration"] == logged
+
+
+def test_sigkill_loses_at_most_one_interval(drives, tmp_path):
+    out = tmp_path / "run"
+    interval = 2
+    sections = {
+        "data": {**BATCH, "val_bags": []},
+        "optim": {"epochs": 50, "max_iterations": 9},
+        "checkpoint": {"interval": interval},
+    }
+    config = tiny_config(drives, out, **sections)
+    process = _start(write_config(tmp_path / "c.yaml", config), out)
+    logged = _wait_for_step(process, out / "scalars.csv", 5)
+    process.kill()
+    process.communicate(timeout=60)
+    saved = load_checkpoint(out / "last.pt").training["iteration"]
+    assert logged - interval <= saved <= logged + 1
+
+    result = Trainer(TrainConfig.from_dict(config), resume=True).run()
+    assert (result.status, result.iteration) == ("finished", 9)
+    steps = [s for s, _ in read_scalars(out / "scalars.csv")["train/g_total"]]
+    assert steps == list(range(1, 10))
+
+
+def _nan_on_calls(calls):
+    real = trainer_module.generator_loss
+    count = {"n": 0}
+
+    def patched(*args, **kwargs):
+        count["n"] += 1
+        losses = real(*args, **kwargs)
+        if count["n"] in calls:
+            losses = {**losses, "total": losses["total"] * math.nan}
+        return losses
+
+    return patched
+
+
+def test_nonfinite_loss_skips_the_update(drives, tmp_path, monkeypatch, caplog):
+    config = _config(drives, tmp_path / "run", data={"val_bags": []})
+    trainer = Trainer(config)
+    batch = next(trainer.windows.epoch(0))
+    monkeypatch.setattr(trainer_module, "generator_loss", _nan_on_calls({1}))
+    before = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    with caplog.at_level(logging.WARNING):
+        scalars = trainer.train_iteration(batch)
+    assert scalars["train/skipped"] == 1.0
+    assert "non-finite generator loss" in caplog.text
+    for name, tensor in trainer.model.state_dict().items():
+        assert torch.equal(tensor, before[name]), name
+    scalars = trainer.train_iteration(batch)
+    assert scalars["train/skipped"] == 0.0 and trainer.nonfinite_in_a_row == 0
+
+
+def test_nonfinite_losses_in_a_row_abort(drives, tmp_path, monkeypatch, capsys):
+    sections = {"data": {**BATCH, "val_bags": []}, "optim": {"max_nonfinite_steps": 3}}
+    config_path = write_config(
+        tmp_path / "c.yaml", tiny_config(drives, tmp_path / "r", **sections)
+    )
+    monkeypatch.setattr(trainer_module, "generator_loss", _nan_on_calls(set(range(1, 100))))
+    with pytest.raises(NonFiniteLossError, match="3 iterations in a row"):
+        Trainer(TrainConfig.from_dict(tiny_config(drives, tmp_path / "r", **sections))).run()
+    assert main(["--config", str(config_path), "--out", str(tmp_path / "r2")]) == 2
+    last_line = capsys.readouterr().err.splitlines()[-1]
+    assert last_line.startswith("error: training aborted at iteration 3")
+
+
+def test_bags_without_stereo_topics_give_the_datasets_error(drives, tmp_path, capsys):
+    sequence = KittiSequence(drives["kitti"], "00")
+    other = StereoTopics(left_image="/cam/left/image", right_image="/cam/right/image")
+    bag = tmp_path / "other_bag"
+    write_stereo_bag(bag, sequence.frames(), sequence.calibration.right_projection, topics=other)
+    config = _config(drives, tmp_path / "run", data={"bags": [str(bag)]})
+    with pytest.raises(DataError, match="missing topic /kitti/camera_color_left/image_rect"):
+        Trainer(config)
+    config_path = write_config(tmp_path / "c.yaml", config.to_dict())
+    capsys.readouterr()
+    assert main(["--config", str(config_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "missing topic" in err and err.count("\n") == 1
+
+
+def test_epochs_interleave_the_bags_repeatably(drives, tmp_path):
+    bags = [str(drives["train_bag"]), str(drives["val_bag"])]  # 14 and 10 windows
+    config = _config(drives, tmp_path / "run", data={"bags": bags, "batch_size": 2})
+    windows = TrainingWindows(config, config.model.build(), init_distributed("cpu"))
+    assert windows.windows_per_bag == [14, 10] and windows.batches_per_epoch == 12
+    order = windows._bag_order(0)
+    assert sorted(order.tolist()) == [0] * 14 + [1] * 10
+    assert set(order[:12].tolist()) == {0, 1}  # both drives early in the epoch
+    assert not np.array_equal(order, windows._bag_order(1))
+    first = list(windows.epoch(0))
+    again = list(windows.epoch(0))
+    assert len(first) == 12
+    for a, b in zip(first, again, strict=True):
+        assert torch.equal(a["left"], b["left"]) and torch.equal(a["index"], b["index"])
