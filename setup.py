@@ -28,6 +28,7 @@ setup(
             "sganvo-synth = sganvo_ros.data.synth:main",
             "sganvo-kitti2bag = sganvo_ros.data.kitti2bag:main",
             "sganvo-eval = sganvo_ros.evaluate.cli:main",
+            "sganvo-train = sganvo_ros.train.cli:main",
         ],
     },
 )
