@@ -4,14 +4,17 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test lint bench clean
+.PHONY: demo test lint bench compare clean
 
 $(STAMP): requirements.txt requirements-test.txt setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
+	$(PY) -m pip install --quiet setuptools==79.0.1
 	$(PY) -m pip install --quiet -r requirements-test.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m sganvo_ros.demo --out demo_out
 
 test: $(STAMP)
 	$(PY) -m pytest -q
@@ -21,6 +24,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/inference_speed.py
+	$(PY) bench/synth_speed.py
+	$(PY) bench/node_latency.py
+
+compare: $(STAMP)
+	$(PY) bench/compare.py
 
 clean:
 	rm -rf $(VENV) build install log

@@ -4,8 +4,9 @@ Drives: a random drive and drives along the real KITTI 09 and 10 trajectories fr
 ``../shared`` (skipped when absent), rendered by ``sganvo-synth`` into a cache folder. Each
 method runs in its own child process (this script with ``--worker``), so its peak memory is
 its own; frames/s is the time of the method's per-frame step alone (image decoding
-excluded), measured in that child during this run. Metrics come from ``sganvo_ros.evaluate``
-with no alignment: both methods are stereo, so their scale is metric.
+excluded), on one thread (torch and OpenCV), measured in that child during this run.
+Metrics come from ``sganvo_ros.evaluate`` with no alignment: both methods are stereo, so
+their scale is metric.
 
     .venv/bin/python bench/compare.py [--frames N] [--out bench/results]
 """
@@ -42,6 +43,11 @@ def _peak_rss_mb() -> float:
 
 def _worker(method: str, drive: Path, checkpoint: str | None, out: Path) -> dict:
     """Run one method over one drive in this process; write its trajectory, return figures."""
+    import cv2
+    import torch
+
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)
     sys.path.insert(0, str(ROOT / "bench"))
     frames = list(open_stereo_source(drive, sequence="00"))
     step_seconds: list[float] = []
@@ -56,11 +62,8 @@ def _worker(method: str, drive: Path, checkpoint: str | None, out: Path) -> dict
             poses.append(vo.step(frame.left, frame.right))
             step_seconds.append(time.perf_counter() - start)
     else:
-        import torch
-
         from sganvo_ros.odometer import Odometer
 
-        torch.set_num_threads(2)
         odometer = Odometer.from_checkpoint(checkpoint)
         kitti = KittiSequence(drive, "00")
         with torch.inference_mode():
@@ -140,7 +143,7 @@ def _markdown(rows: list[dict]) -> str:
         lines.append(
             f"| {row['drive']} | {row['method']} | {_cell(odo['t_rel_percent'], '.2f')} "
             f"| {_cell(odo['r_rel_deg_per_100m'], '.2f')} | {_cell(odo['ate_m'], '.2f')} "
-            f"| {_cell(snip['mean_m'], '.4f')} ± {_cell(snip['std_m'], '.4f')} "
+            f"| {_cell(snip['ate_mean_m'], '.4f')} ± {_cell(snip['ate_std_m'], '.4f')} "
             f"| {_cell(depth.get('abs_rel'), '.3f')} | {_cell(depth.get('a1'), '.3f')} "
             f"| {row['frames_per_s']:.1f} | {row['peak_rss_mb']:.0f} |"
         )
@@ -186,9 +189,9 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(
                 {"drive": drive_name, "method": label, **figures, **_score(drive, trajectory)}
             )
+    (args.out / "compare.json").write_text(json.dumps(rows, indent=2) + "\n")
     table = _markdown(rows)
     (args.out / "compare.md").write_text(table)
-    (args.out / "compare.json").write_text(json.dumps(rows, indent=2) + "\n")
     sys.stdout.write(table)
     return 0
 
