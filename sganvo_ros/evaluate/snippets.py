@@ -25,9 +25,8 @@ import numpy as np
 from sganvo_ros.evaluate.trajectory import (
     MatchedTrajectory,
     TrajectoryError,
-    match_trajectories,
+    match_pose_files,
 )
-from sganvo_ros.pose_file import read_poses
 
 SNIPPET_LENGTH = 5
 
@@ -106,16 +105,5 @@ def snippet_ate(
     name: str | None = None,
 ) -> SnippetEvaluation:
     """Read a ground-truth and a result pose file and compute their snippet ATE."""
-    gt_path, result_path = Path(gt_path), Path(result_path)
-    gt_frames, gt_poses = read_poses(gt_path)
-    result_frames, result_poses = read_poses(result_path)
-    matched = match_trajectories(
-        gt_frames,
-        gt_poses,
-        result_frames,
-        result_poses,
-        name=name or result_path.stem,
-        gt_label=str(gt_path),
-        result_label=str(result_path),
-    )
+    matched = match_pose_files(gt_path, result_path, name)
     return snippet_ate_matched(matched, length)

@@ -377,10 +377,18 @@ def evaluate_sequence(
     name: str | None = None,
 ) -> SequenceEvaluation:
     """Read a ground-truth and a result pose file and evaluate them."""
+    matched = match_pose_files(gt_path, result_path, name)
+    return evaluate_matched(matched, config or OdometryEvalConfig())
+
+
+def match_pose_files(
+    gt_path: str | Path, result_path: str | Path, name: str | None = None
+) -> MatchedTrajectory:
+    """Read a ground-truth and a result pose file and match them by frame index."""
     gt_path, result_path = Path(gt_path), Path(result_path)
     gt_frames, gt_poses = read_poses(gt_path)
     result_frames, result_poses = read_poses(result_path)
-    matched = match_trajectories(
+    return match_trajectories(
         gt_frames,
         gt_poses,
         result_frames,
@@ -389,7 +397,6 @@ def evaluate_sequence(
         gt_label=str(gt_path),
         result_label=str(result_path),
     )
-    return evaluate_matched(matched, config or OdometryEvalConfig())
 
 
 def pooled_metrics(evaluations: list[SequenceEvaluation]) -> dict:
