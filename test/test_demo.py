@@ -15,7 +15,7 @@ def test_demo_writes_trajectory_metrics_and_pictures(tmp_path, capsys):
     checkpoint = make_checkpoint(tmp_path / "tiny.pt")
     out = tmp_path / "demo_out"
     args = ["--out", str(out), "--checkpoint", str(checkpoint), "--frames", "20"]
-    assert main(args + ["--size", "160x48", "--rate", "2"]) == 0
+    assert main(args + ["--size", "160x48", "--rate", "1"]) == 0
     report = json.loads((out / "metrics.json").read_text())
     assert report["frames"] == 20
     assert report["vo_node"]["processed"] == "20" and report["vo_node"]["dropped"] == "0"
