@@ -17,7 +17,6 @@ so inference with the left camera alone sees the same inputs as training.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, fields
@@ -30,6 +29,7 @@ from torch import nn
 from sganvo_ros import geometry
 from sganvo_ros.model.layers import error_unit
 from sganvo_ros.model.sganvo import StepOutput
+from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 _SSIM_C1 = 0.01**2
 _SSIM_C2 = 0.03**2
@@ -111,19 +111,12 @@ class LossWeights:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain python values only, for YAML and checkpoints."""
-        out = dataclasses.asdict(self)
-        for name in ("layer_weights", "time_weights"):
-            if out[name] is not None:
-                out[name] = list(out[name])
-        return out
+        return to_plain_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> LossWeights:
         """Build from :meth:`to_dict` output; unknown keys are an error that names them."""
-        unknown = sorted(set(data) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown LossWeights keys: {', '.join(unknown)}")
-        return cls(**data)
+        return from_plain_dict(cls, data)
 
     @classmethod
     def preset(cls, name: str) -> LossWeights:

@@ -309,9 +309,9 @@ def test_window_config_round_trips_and_rejects_unknown_keys():
         augment=AugmentConfig(enabled=True, gamma=(0.9, 1.1)),
     )
     assert WindowConfig.from_dict(config.to_dict()) == config
-    with pytest.raises(ValueError, match="unknown keys colour_jiter"):
+    with pytest.raises(ValueError, match="unknown AugmentConfig keys: colour_jiter"):
         AugmentConfig.from_dict({"colour_jiter": 1})
-    with pytest.raises(ValueError, match="unknown keys left"):
+    with pytest.raises(ValueError, match="keys: left"):
         StereoTopics.from_dict({"left": "/x"})
 
 

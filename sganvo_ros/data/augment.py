@@ -21,7 +21,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from sganvo_ros.data.plain_dict import from_plain_dict, to_plain_dict
+from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 MIRROR = np.diag([-1.0, 1.0, 1.0, 1.0])
 

@@ -34,9 +34,9 @@ from sganvo_ros.data.augment import AugmentConfig, Window, augment_window
 from sganvo_ros.data.bag_reader import DEFAULT_TOLERANCE_S, StereoBagReader
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.frame import StereoFrame
-from sganvo_ros.data.plain_dict import from_plain_dict, to_plain_dict
 from sganvo_ros.data.topics import StereoTopics
 from sganvo_ros.geometry import scale_intrinsics
+from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 LOG = logging.getLogger(__name__)
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from sganvo_ros.data.plain_dict import from_plain_dict, to_plain_dict
+from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from sganvo_ros.data.plain_dict import from_plain_dict, to_plain_dict
+from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 
 @dataclass(frozen=True)

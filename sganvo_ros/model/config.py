@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
+from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
+
 _TUPLE_FIELDS = (
     "depth_encoder_channels",
     "depth_decoder_channels",
@@ -143,19 +145,12 @@ class SGANVOConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain python values only (lists, not tuples), so YAML and checkpoints take it."""
-        out = dataclasses.asdict(self)
-        for name in _TUPLE_FIELDS:
-            out[name] = list(out[name])
-        return out
+        return to_plain_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SGANVOConfig:
         """Build from :meth:`to_dict` output; unknown keys are an error that names them."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown SGANVOConfig keys: {', '.join(unknown)}")
-        return cls(**data)
+        return from_plain_dict(cls, data)
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> SGANVOConfig:

@@ -34,7 +34,7 @@ def from_plain_dict(
     names = {field.name: field for field in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(names))
     if unknown:
-        raise ValueError(f"{cls.__name__}: unknown keys {', '.join(unknown)}")
+        raise ValueError(f"unknown {cls.__name__} keys: {', '.join(unknown)}")
     kwargs: dict[str, Any] = {}
     for key, value in values.items():
         if nested and key in nested and isinstance(value, dict):
