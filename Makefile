@@ -26,6 +26,7 @@ bench: $(STAMP)
 	$(PY) bench/inference_speed.py
 	$(PY) bench/synth_speed.py
 	$(PY) bench/node_latency.py
+	$(PY) bench/odometer_stages.py
 
 compare: $(STAMP)
 	$(PY) bench/compare.py

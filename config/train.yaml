@@ -64,7 +64,8 @@ validation:
   max_frames: null       # frames per held-out drive (null: all)
   snippet_length: 5      # snippet ATE over 5 frames (SfMLearner's protocol)
   best_metric: t_rel     # best.pt keeps the lowest; train_loss when no drive gives it
-  odometer: {}           # OdometerConfig of the scored inference path (default: the node's)
+  odometer:              # OdometerConfig of the scored inference path (default: the node's)
+    stereo_depth: false  # score the trained network's own depth, not the stereo matcher's
 
 checkpoint:
   interval: 500          # iterations between last.pt writes (all a SIGKILL can lose)

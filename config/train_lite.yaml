@@ -63,7 +63,8 @@ validation:
   max_frames: null
   snippet_length: 5
   best_metric: t_rel
-  odometer: {}           # OdometerConfig of the scored inference path (default: the node's)
+  odometer:              # OdometerConfig of the scored inference path (default: the node's)
+    stereo_depth: false  # score the trained network's own depth, not the stereo matcher's
 
 checkpoint:
   interval: 100          # about four minutes of CPU time

@@ -35,12 +35,15 @@
     reset_every: -1           # zero the recurrent state every k frames; -1 = the model's window
                               # N (the paper), 0 = never. The previous image is kept across a
                               # reset, so the motion between the two frames around it is kept.
-    refine_iterations: 8      # Gauss-Newton steps per pyramid level of the photometric
+    refine_iterations: 20     # Gauss-Newton steps per pyramid level (at most) of the photometric
                               # refinement of each frame's motion under the network's depth;
                               # 0 = the pose network's motion as it is
     refine_levels: 3          # pyramid levels of that refinement
     refine_finest_level: 1    # last level aligned: 1 = half size (10 frames/s on 2 CPU cores),
                               # 0 = full size (about 60 ms more a frame there, a little better)
+    stereo_depth: true        # correct the network's depth wherever stereo block matching of the
+                              # pair measures disparity (beyond the paper, which uses the right
+                              # camera for training only); false = the network's depth alone
     path_max_length: 1000     # poses kept in the path message; 0 = all
     trajectory_file: ""       # KITTI-format camera trajectory written on shutdown ("" = none),
                               # for sganvo-eval; the 13-number indexed form if frames were dropped

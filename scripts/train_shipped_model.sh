@@ -62,11 +62,18 @@ fi
 "$PY" -c "import sys; from sganvo_ros.train.checkpointing import export_model; \
 export_model(sys.argv[1], sys.argv[2])" "$RUN/best.pt" "$MODEL"
 test_seq=${TEST_DRIVE%%:*}
-"$PY" -m sganvo_ros.evaluate.cli run --checkpoint "$MODEL" --bag "$DATA/kitti" \
-    --sequence "$test_seq" --out "$RUN/eval_$test_seq"
-"$PY" -m sganvo_ros.evaluate.cli snippets --gt "$RUN/eval_$test_seq/gt.txt" \
-    --result "$RUN/eval_$test_seq/trajectory.txt" --json "$RUN/eval_$test_seq/snippets.json"
-# The network alone, without the odometer's photometric motion refinement.
-"$PY" -m sganvo_ros.evaluate.cli run --checkpoint "$MODEL" --bag "$DATA/kitti" \
-    --sequence "$test_seq" --refine-iterations 0 --out "$RUN/eval_${test_seq}_network"
+# The model card's three rows: the node's default (stereo depth fusion and photometric motion
+# refinement), the network's own depth with the refinement (a monocular camera), and the
+# network alone.
+score() {  # score NAME [sganvo-eval run flags]
+    local out="$RUN/eval_${test_seq}$1"
+    shift
+    "$PY" -m sganvo_ros.evaluate.cli run --checkpoint "$MODEL" --bag "$DATA/kitti" \
+        --sequence "$test_seq" --out "$out" "$@"
+    "$PY" -m sganvo_ros.evaluate.cli snippets --gt "$out/gt.txt" \
+        --result "$out/trajectory.txt" --json "$out/snippets.json"
+}
+score ""
+score _network_depth --no-stereo-depth
+score _network --no-stereo-depth --refine-iterations 0
 ls -l "$MODEL"

@@ -16,8 +16,7 @@ moving objects count less. The Jacobian is analytic, for a left perturbation
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -31,13 +30,14 @@ from sganvo_ros.geometry import (
     scale_intrinsics,
     transform_points,
 )
+from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 
 @dataclass(frozen=True)
 class RefinementConfig:
     """Gauss-Newton settings; ``iterations = 0`` turns the refinement off."""
 
-    iterations: int = 8  # per pyramid level
+    iterations: int = 20  # per pyramid level; most frames converge in fewer
     levels: int = 3  # pyramid levels, each half the size of the one below
     finest_level: int = 0  # the last level aligned: 0 = full size, 1 = half size (faster)
     huber_delta: float = 0.04  # grey-level residual (images in [0, 1]) where weights fall off
@@ -50,14 +50,11 @@ class RefinementConfig:
             raise ValueError(f"refinement needs iterations >= 0 and levels >= 1, got {self}")
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return to_plain_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RefinementConfig:
-        unknown = sorted(set(data) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown RefinementConfig keys: {', '.join(unknown)}")
-        return cls(**data)
+        return from_plain_dict(cls, data)
 
 
 def _grey(image: torch.Tensor) -> torch.Tensor:

@@ -140,11 +140,14 @@ class NodeSettings:
         default=-1, **_doc("reset the recurrent state every k frames; -1 = model window, 0 never")
     )
     refine_iterations: int = field(
-        default=8, **_doc("photometric refinement iterations per level; 0 = raw network motion")
+        default=20, **_doc("photometric refinement iterations per level; 0 = raw network motion")
     )
     refine_levels: int = field(default=3, **_doc("pyramid levels of the motion refinement"))
     refine_finest_level: int = field(
         default=1, **_doc("last refinement level: 0 = full size, 1 = half size (faster)")
+    )
+    stereo_depth: bool = field(
+        default=True, **_doc("correct the network's depth by stereo matching (beyond the paper)")
     )
     path_max_length: int = field(default=1000, **_doc("poses kept in path; 0 = all"))
     publish_depth: bool = field(default=True, **_doc("publish depth/image and camera_info"))
@@ -209,6 +212,7 @@ class NodeSettings:
             refine_iterations=self.refine_iterations,
             refine_levels=self.refine_levels,
             refine_finest_level=self.refine_finest_level,
+            stereo_depth=self.stereo_depth,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,
@@ -320,6 +324,7 @@ class VoNode(Node):
         self._path: deque = deque(maxlen=s.path_max_length or None)
         self._trajectory: list[tuple[int, np.ndarray]] = []
         self._times = ProcessingTimes()
+        self._stereo_measured: float | None = None  # of the last frame, when fusion is on
         self._last_warning: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self._last_log = time.monotonic()
@@ -549,6 +554,7 @@ class VoNode(Node):
         self._times.add(time.perf_counter() - start)
         with self._lock:
             self.counters["processed"] += 1
+            self._stereo_measured = estimate.stereo_measured
 
     def _publish(self, frame: _Frame, estimate: OdometryEstimate) -> None:
         s = self.settings
@@ -626,10 +632,16 @@ class VoNode(Node):
         self.get_logger().warning(f"{counter}: {text}{more}")
 
     def status(self) -> dict[str, float]:
-        """Counters plus processing time mean and p95 (ms), as published on ``~/status``."""
+        """Return what ``~/status`` publishes.
+
+        The counters, the processing time mean and p95 (ms) and, with stereo depth fusion,
+        the fraction of the last frame's pixels that stereo matching measured.
+        """
         mean_ms, p95_ms = self._times.summary_ms()
         with self._lock:
             values: dict[str, float] = dict(self.counters)
+            if self._stereo_measured is not None:
+                values["stereo_measured_fraction"] = self._stereo_measured
         values["dropped"] = sum(v for k, v in values.items() if k.startswith(("dropped", "bad")))
         values["processing_ms_mean"] = mean_ms
         values["processing_ms_p95"] = p95_ms

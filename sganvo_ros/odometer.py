@@ -14,18 +14,20 @@ under the network's own depth (:mod:`sganvo_ros.motion_refinement`), unless
 ``refine_iterations`` is 0: the network gives the start and the metric scale, the
 alignment the precision.
 
-The right image, when given, is used for a stereo photometric check: the left disparity
-should map the right image onto the left one; the mean absolute residual of that warp
-grows where depth, and with it the metric scale of the motion, is unreliable. It inflates
-the reported covariance (see :class:`OdometerConfig`). The pose itself comes from the
-left stream alone, as in the paper's monocular test set-up.
+The right image, when given, is used twice. With ``stereo_depth`` (the default) the
+network's depth is corrected wherever the stereo pair measures disparity
+(:mod:`sganvo_ros.stereo_depth`), and that fused depth is what the motion refinement aligns
+under and what the estimate returns. And a stereo photometric check: the disparity should
+map the right image onto the left one; the mean absolute residual of that warp grows where
+depth, and with it the metric scale of the motion, is unreliable. It inflates the reported
+covariance (see :class:`OdometerConfig`). Without a right image the odometer is the paper's
+monocular test set-up: network depth, motion from the left stream.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +37,11 @@ import torch
 import torch.nn.functional as F
 
 from sganvo_ros.checkpoint import load_model
-from sganvo_ros.geometry import scale_intrinsics
+from sganvo_ros.geometry import disparity_to_depth, scale_intrinsics
 from sganvo_ros.model import SGANVO
 from sganvo_ros.motion_refinement import RefinementConfig, refine_motion
+from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
+from sganvo_ros.stereo_depth import StereoDepthFusion
 
 
 class OdometerInputError(ValueError):
@@ -62,18 +66,24 @@ class OdometerConfig:
     iterations per pyramid level, pyramid levels, and the last level aligned (1 = half size,
     which keeps a 2-core CPU at 10 frames/s; 0 = full size, a little more accurate) of the
     photometric motion refinement; 0 iterations = the raw network.
+
+    ``stereo_depth``: fuse stereo block matching into the network's depth when a right
+    image is given (beyond the paper; false = the network's depth alone).
     """
 
     reset_every: int = -1
-    refine_iterations: int = 8
+    refine_iterations: int = 20
     refine_levels: int = 3
     refine_finest_level: int = 1
+    stereo_depth: bool = True
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
 
     def __post_init__(self) -> None:
+        if not isinstance(self.stereo_depth, bool):
+            raise ValueError(f"stereo_depth must be true or false, got {self.stereo_depth!r}")
         if self.reset_every < -1:
             raise ValueError(f"reset_every must be -1, 0 or positive, got {self.reset_every}")
         self.refinement()  # validates the refinement fields
@@ -95,14 +105,11 @@ class OdometerConfig:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return to_plain_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> OdometerConfig:
-        unknown = sorted(set(data) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown OdometerConfig keys: {', '.join(unknown)}")
-        return cls(**data)
+        return from_plain_dict(cls, data)
 
 
 @dataclass(frozen=True)
@@ -117,6 +124,7 @@ class OdometryEstimate:
     depth: np.ndarray  # [h, w] float32 metres at the network size
     intrinsics: np.ndarray  # [3, 3] intrinsics of ``depth`` (network size)
     stereo_residual: float | None  # None without a right image
+    stereo_measured: float | None  # fraction of pixels stereo matching measured; None = off
     step_covariance: np.ndarray  # [6, 6] of t_prev_cur, previous camera axes
     pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
     hidden_reset: bool  # the reset policy zeroed the recurrent state before this frame
@@ -136,6 +144,11 @@ class Odometer:
         window = int(model.config.window)
         self.reset_every = window if self.config.reset_every == -1 else self.config.reset_every
         self.refinement = self.config.refinement()
+        self.min_disparity_px = float(model.config.min_disparity) * self.network_width
+        self.max_disparity_px = float(model.config.max_disparity) * self.network_width
+        self.stereo_fusion = (
+            StereoDepthFusion(self.max_disparity_px) if self.config.stereo_depth else None
+        )
         self.reset()
 
     @classmethod
@@ -173,8 +186,10 @@ class Odometer:
         increase from frame to frame; ``baseline`` in metres (default from the config).
         """
         self._check_inputs(left, right, intrinsics, stamp_ns, baseline)
-        left_t, k_net = self._to_network(left, intrinsics)
-        right_t = None if right is None else self._to_network(right, intrinsics)[0]
+        left_small, k_net = self._resize(left, intrinsics)
+        right_small = None if right is None else self._resize(right, intrinsics)[0]
+        left_t = self._to_tensor(left_small)
+        right_t = None if right_small is None else self._to_tensor(right_small)
         base = self.config.default_baseline if baseline is None else float(baseline)
         hidden_reset = self.reset_every > 0 and self._frames_in_window == self.reset_every
         if hidden_reset:
@@ -185,13 +200,16 @@ class Odometer:
         with torch.inference_mode():
             baseline_t = torch.tensor([base], dtype=torch.float32, device=self.device)
             out, state = self.model.step(left_t, self._state, k_net[None], baseline_t)
-            residual = (
-                None if right_t is None else stereo_residual(left_t, right_t, out.disparities[0])
-            )
+            disparity, depth, measured = out.disparities[0], out.depth, None
+            if right_small is not None and self.stereo_fusion is not None:
+                disparity, measured = self._fuse_stereo(left_small, right_small, disparity)
+                fx = k_net[0, 0].reshape(1, 1, 1, 1)
+                depth = disparity_to_depth(disparity * self.network_width, fx, base)
+            residual = None if right_t is None else stereo_residual(left_t, right_t, disparity)
             motion = out.t_prev_cur[0]
             if not first:
                 motion, _ = refine_motion(
-                    previous_image, left_t, out.depth, motion, k_net, self.refinement
+                    previous_image, left_t, depth, motion, k_net, self.refinement
                 )
         self._state = state.detach()
         self._frames_in_window += 1
@@ -209,9 +227,10 @@ class Odometer:
             t_odom_cam=self._pose.copy(),
             t_prev_cur=t_prev_cur,
             dt_s=dt_s,
-            depth=out.depth[0, 0].float().cpu().numpy(),
+            depth=depth[0, 0].float().cpu().numpy(),
             intrinsics=k_net.double().cpu().numpy(),
             stereo_residual=residual,
+            stereo_measured=measured,
             step_covariance=step_covariance,
             pose_covariance=self._pose_covariance.copy(),
             hidden_reset=hidden_reset,
@@ -219,7 +238,22 @@ class Odometer:
         self._index += 1
         return estimate
 
-    def _to_network(self, image: np.ndarray, intrinsics: np.ndarray):
+    def _fuse_stereo(
+        self, left: np.ndarray, right: np.ndarray, disparity: torch.Tensor
+    ) -> tuple[torch.Tensor, float]:
+        """Stereo-corrected disparity (fraction of the width), kept in the network's range."""
+        network_px = disparity[0, 0].float().cpu().numpy() * self.network_width
+        fused_px, measured = self.stereo_fusion.fuse(left, right, network_px)
+        fused_px = np.clip(fused_px, self.min_disparity_px, self.max_disparity_px)
+        fused = torch.from_numpy(fused_px / self.network_width).to(disparity)
+        return fused[None, None], measured
+
+    def _to_tensor(self, image: np.ndarray) -> torch.Tensor:
+        """``[h, w, 3]`` uint8 -> the network's ``[1, 3, h, w]`` float input in [0, 1]."""
+        tensor = torch.from_numpy(np.ascontiguousarray(image)).to(self.device)
+        return tensor.permute(2, 0, 1)[None].float().div_(255.0)
+
+    def _resize(self, image: np.ndarray, intrinsics: np.ndarray):
         """Resize to the network size and scale ``K`` to match: the only place either happens."""
         height, width = image.shape[:2]
         size = (self.network_width, self.network_height)
@@ -227,11 +261,9 @@ class Odometer:
         resized = cv2.resize(
             image, size, interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR
         )
-        tensor = torch.from_numpy(np.ascontiguousarray(resized)).to(self.device)
-        tensor = tensor.permute(2, 0, 1)[None].float().div_(255.0)
         k = torch.as_tensor(np.asarray(intrinsics, dtype=np.float32), device=self.device)
         k_net = scale_intrinsics(k, self.network_width / width, self.network_height / height)
-        return tensor, k_net
+        return resized, k_net
 
     def _step_covariance(self, residual: float | None) -> np.ndarray:
         cfg = self.config

@@ -123,6 +123,7 @@ def test_outputs_carry_the_left_stamp_and_match_the_offline_odometer(rig, tmp_pa
     status = recorder.latest_status()
     assert status["pairs"] == "5" and status["dropped"] == "0"
     assert float(status["processing_ms_p95"]) > 0
+    assert 0.0 < float(status["stereo_measured_fraction"]) <= 1.0
 
     node.close()  # what shutdown does: the trajectory file appears
     frames, camera_poses = read_poses(tmp_path / "trajectory.txt")

@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -14,6 +15,7 @@ from vo_testkit import (
 )
 
 from sganvo_ros.data import open_stereo_source
+from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.odometer import Odometer, OdometerConfig, OdometerInputError, stereo_residual
 
 FRAMES = texture_frames(10)
@@ -26,10 +28,10 @@ def _run(odometer, frames=FRAMES, start=0):
     ]
 
 
-def _network_input(image):
+def _network_input(odometer, image, intrinsics=INTRINSICS):
     """Return the network-size tensor the odometer feeds, through its own (only) resize."""
-    odometer = Odometer(tiny_model())
-    return odometer._to_network(image, INTRINSICS)
+    resized, _ = odometer._resize(image, intrinsics)
+    return odometer._to_tensor(resized)
 
 
 def test_first_frame_is_the_origin_and_poses_chain():
@@ -51,7 +53,7 @@ def test_intrinsics_are_scaled_with_the_resize():
     sx, sy = TINY_CONFIG.width / FRAMES[0][0].shape[1], TINY_CONFIG.height / FRAMES[0][0].shape[0]
     expected = INTRINSICS * np.array([[sx, sx, sx], [1, sy, sy], [1, 1, 1]])
     np.testing.assert_allclose(estimate.intrinsics, expected, rtol=1e-6)
-    tensor, _ = _network_input(FRAMES[0][0])
+    tensor = _network_input(Odometer(tiny_model()), FRAMES[0][0])
     assert tuple(tensor.shape) == (1, 3, TINY_CONFIG.height, TINY_CONFIG.width)
     assert 0.0 <= float(tensor.min()) and float(tensor.max()) <= 1.0
 
@@ -77,8 +79,8 @@ def test_window_reset_keeps_the_motion_across_the_boundary(drive):
     for k in (3, 6, 9):
         # the reference: zero memory, but I_{k-1} as the previous frame
         state = model.initial_state(1)
-        state.previous_image = odometer._to_network(drive[k - 1].left, drive[k - 1].intrinsics)[0]
-        current = odometer._to_network(drive[k].left, drive[k].intrinsics)[0]
+        state.previous_image = _network_input(odometer, drive[k - 1].left, drive[k - 1].intrinsics)
+        current = _network_input(odometer, drive[k].left, drive[k].intrinsics)
         with torch.inference_mode():
             out, _ = model.step(current, state, k_net, baseline)
         np.testing.assert_allclose(
@@ -118,7 +120,7 @@ def test_reset_starts_a_new_trajectory():
 
 
 def test_stereo_residual_inflates_the_covariance():
-    config = OdometerConfig(stereo_residual_reference=0.01)
+    config = OdometerConfig(stereo_residual_reference=0.01, stereo_depth=False)
     odometer = Odometer(tiny_model(), config)
     left, right = FRAMES[0]
     odometer.step(left, right, INTRINSICS, START_NS, BASELINE)
@@ -133,8 +135,39 @@ def test_stereo_residual_inflates_the_covariance():
     without_right = mono.step(FRAMES[1][0], None, INTRINSICS, START_NS + PERIOD_NS, BASELINE)
     assert without_right.stereo_residual is None
     np.testing.assert_allclose(np.diag(without_right.step_covariance)[:3], 0.05**2)
-    # the right image does not change the motion (the pose comes from the left stream)
+    # without stereo depth fusion the right image does not change the motion
     np.testing.assert_array_equal(without_right.t_prev_cur, estimate.t_prev_cur)
+
+
+def test_stereo_depth_fusion_uses_the_right_image_only_when_on():
+    fused = _run(Odometer(tiny_model()), FRAMES[:3])
+    network = _run(Odometer(tiny_model(), OdometerConfig(stereo_depth=False)), FRAMES[:3])
+    mono = _run(Odometer(tiny_model()), [(left, None) for left, _ in FRAMES[:3]])
+    assert all(0.0 < e.stereo_measured <= 1.0 for e in fused)
+    assert all(e.stereo_measured is None for e in network + mono)
+    assert not np.allclose(fused[-1].depth, network[-1].depth)
+    np.testing.assert_array_equal(mono[-1].depth, network[-1].depth)
+    assert np.all(np.isfinite(fused[-1].depth)) and np.all(fused[-1].depth > 0)
+
+
+def test_stereo_depth_fusion_brings_the_depth_to_the_rendered_truth(tmp_path):
+    """An untrained network's depth is far off; fused with stereo it is close to depth_2."""
+    root = synthetic_drive(tmp_path, 2)
+    sequence = KittiSequence(root, "00")
+    frame, truth = sequence.frame(0), sequence.depth(0)
+
+    def abs_rel(config):
+        odometer = Odometer(tiny_model(), config)
+        estimate = odometer.step(frame.left, frame.right, frame.intrinsics, 1, frame.baseline)
+        size = (truth.shape[1], truth.shape[0])
+        depth = cv2.resize(estimate.depth, size, interpolation=cv2.INTER_LINEAR)
+        mask = (truth > 1e-3) & (truth < 80)
+        depth = np.clip(depth[mask], 1e-3, 80)
+        return float(np.mean(np.abs(depth - truth[mask]) / truth[mask]))
+
+    assert abs_rel(OdometerConfig(stereo_depth=True)) < 0.5 * abs_rel(
+        OdometerConfig(stereo_depth=False)
+    )
 
 
 def test_pose_covariance_grows_as_a_random_walk():

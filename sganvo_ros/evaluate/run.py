@@ -92,6 +92,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "0 = the raw network",
     )
     parser.add_argument(
+        "--no-stereo-depth",
+        action="store_true",
+        help="the network's depth alone, without the odometer's stereo depth fusion",
+    )
+    parser.add_argument(
         "--depth-every", type=int, default=1, help="write a depth PNG every k frames"
     )
     parser.add_argument(
@@ -117,7 +122,9 @@ def run(args: argparse.Namespace) -> int:
     odometer = Odometer.from_checkpoint(
         args.checkpoint,
         args.device,
-        OdometerConfig(reset_every=args.reset_every, **refinement),
+        OdometerConfig(
+            reset_every=args.reset_every, stereo_depth=not args.no_stereo_depth, **refinement
+        ),
     )
     kitti = (
         KittiSequence(args.bag, args.sequence)

@@ -136,8 +136,11 @@ LOWER_IS_BETTER = (
 class ValidationSection:
     """How often validation runs, how much of each held-out drive it uses, what "best" means.
 
-    ``odometer`` configures the inference path being scored, the node's by default
-    (``refine_iterations: 0`` scores the raw network without the photometric refinement).
+    ``odometer`` configures the inference path being scored: the node's, but with
+    ``stereo_depth`` off by default, so the trained network's own depth is what is scored
+    and what picks ``best.pt`` (``refine_iterations: 0`` also drops the photometric
+    refinement of the motion: the raw network). A YAML ``odometer`` mapping is a whole
+    ``OdometerConfig``: keys it leaves out take the node's values, ``stereo_depth`` included.
     ``best_metric`` is one of :data:`LOWER_IS_BETTER`; without held-out drives (or when the
     drives are too short for it, as ``t_rel`` needs 100 m) the epoch's mean training loss
     decides.
@@ -148,7 +151,7 @@ class ValidationSection:
     max_frames: int | None = None
     snippet_length: int = 5
     best_metric: str = "t_rel"
-    odometer: OdometerConfig = field(default_factory=OdometerConfig)
+    odometer: OdometerConfig = field(default_factory=lambda: OdometerConfig(stereo_depth=False))
 
 
 @dataclass

@@ -1,0 +1,121 @@
+"""What each stage of the odometer costs and buys: network, motion refinement, stereo fusion.
+
+Runs the shipped model through the ``Odometer`` over one synthetic drive with each inference
+configuration in turn, in this one process and on the same frames (decoded once), and prints
+a markdown table of per-frame time (mean, p95; the ``step`` call only) and, from the drive's
+ground truth, t_rel, r_rel (they need drives of over 100 m), ATE and depth Abs Rel. The
+first row is the baseline: the network alone, as the paper runs it.
+
+    .venv/bin/python bench/odometer_stages.py [--frames 300] [--threads 1] [--trajectory POSES]
+
+The drive is rendered by ``sganvo-synth`` (seed 909, which no training used) along the first
+``--frames`` poses of ``--trajectory`` (default: the real KITTI 10 in ``../shared``, or a
+random drive when that is absent) into a temporary folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.data.synth import synthesize
+from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
+from sganvo_ros.evaluate.trajectory import (
+    OdometryEvalConfig,
+    evaluate_matched,
+    match_trajectories,
+)
+from sganvo_ros.node import shipped_checkpoint
+from sganvo_ros.odometer import Odometer, OdometerConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_TRAJECTORY = ROOT.parent / "shared" / "data" / "kitti_odometry_gt_poses" / "10.txt"
+STAGES = {
+    "network alone (the paper)": OdometerConfig(refine_iterations=0, stereo_depth=False),
+    "+ motion refinement, 8 steps/level": OdometerConfig(refine_iterations=8, stereo_depth=False),
+    "+ motion refinement, 20 steps/level": OdometerConfig(stereo_depth=False),
+    "+ stereo depth fusion (the node's default)": OdometerConfig(),
+}
+
+
+def _cpu_name() -> str:
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return platform.processor() or "unknown CPU"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads")
+    parser.add_argument("--trajectory", type=Path, default=DEFAULT_TRAJECTORY)
+    parser.add_argument("--checkpoint", type=Path, default=None)
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    checkpoint = args.checkpoint or shipped_checkpoint()
+    trajectory = args.trajectory if args.trajectory.is_file() else None
+
+    with tempfile.TemporaryDirectory() as folder:
+        synthesize(Path(folder), "00", args.frames, (416, 128), 909, trajectory=trajectory)
+        sequence = KittiSequence(folder, "00")
+        frames = list(sequence.frames())
+        truth = [sequence.depth(i) for i in range(len(sequence))]
+
+    rows = []
+    for name, config in STAGES.items():
+        odometer = Odometer.from_checkpoint(checkpoint, config=config)
+        depth_scores = DepthEvaluation(DepthEvalConfig())
+        poses, seconds = [], []
+        for frame, depth in zip(frames, truth, strict=True):
+            start = time.perf_counter()
+            estimate = odometer.step(
+                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+            )
+            seconds.append(time.perf_counter() - start)
+            poses.append(estimate.t_odom_cam)
+            scored = evaluate_depth_map(depth, estimate.depth, depth_scores.config)
+            if scored is not None:
+                depth_scores.images.append(scored)
+        numbers = np.array([f.index for f in frames])
+        gt = np.stack([f.gt_pose for f in frames])
+        matched = match_trajectories(numbers, gt, numbers, np.stack(poses), name=name)
+        odometry = evaluate_matched(matched, OdometryEvalConfig(alignment="none")).metrics()
+        ms = 1000.0 * np.asarray(seconds[1:])
+        rows.append(
+            (
+                name,
+                ms.mean(),
+                np.percentile(ms, 95),
+                odometry["t_rel_percent"],
+                odometry["r_rel_deg_per_100m"],
+                odometry["ate_m"],
+                depth_scores.metrics()["abs_rel"],
+            )
+        )
+
+    print(
+        f"{len(frames)} frames at 416x128, {args.threads} thread(s), {_cpu_name()}, "
+        f"torch {torch.__version__}, {checkpoint.name}\n"
+    )
+    print("| odometer | ms mean | ms p95 | t_rel % | r_rel deg/100m | ATE m | Abs Rel |")
+    print("|---|---|---|---|---|---|---|")
+    formats = (".1f", ".1f", ".2f", ".2f", ".2f", ".3f")
+    for name, *values in rows:
+        cells = ["-" if v is None else format(v, f) for v, f in zip(values, formats, strict=True)]
+        print(f"| {name} | {' | '.join(cells)} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+import cv2
+import numpy as np
+import pytest
+
+from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.data.synth import synthesize
+from sganvo_ros.stereo_depth import StereoDepthConfig, StereoDepthFusion, fill_unmeasured
+
+HEIGHT, WIDTH, DISPARITY = 64, 192, 6
+
+
+def _pair(disparity: int = DISPARITY, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Return a rectified pair of a fronto-parallel texture: ``right(u) = left(u + d)``."""
+    rng = np.random.default_rng(seed)
+    world = rng.integers(0, 256, (HEIGHT, WIDTH + disparity, 3), np.uint8)
+    world = cv2.GaussianBlur(world, (3, 3), 0)  # matchable at sub-pixel, like a real image
+    left = np.ascontiguousarray(world[:, :WIDTH])
+    right = np.ascontiguousarray(world[:, disparity : WIDTH + disparity])
+    return left, right
+
+
+def test_measure_recovers_the_disparity_up_to_the_left_border():
+    left, right = _pair()
+    measured = StereoDepthFusion(max_disparity_px=40).measure(left, right)
+    valid = np.isfinite(measured)
+    assert valid.mean() > 0.8
+    np.testing.assert_allclose(np.median(measured[valid]), DISPARITY, atol=0.25)
+    # without the left padding SGBM leaves its whole search range (48 px here) unmatched
+    assert valid[:, 12:48].mean() > 0.8
+
+
+def test_unmeasured_pixels_take_the_network_shape_at_the_nearby_scale():
+    measured = np.full((HEIGHT, WIDTH), np.nan, np.float32)
+    measured[:, :96] = DISPARITY
+    network = np.full((HEIGHT, WIDTH), DISPARITY / 2.0, np.float32)  # half the true scale
+    network[:, 150:] *= 1.5  # a step far from any measurement
+    fused = fill_unmeasured(measured, network, fill_window=31)
+    np.testing.assert_array_equal(fused[:, :96], DISPARITY)
+    np.testing.assert_allclose(fused[:, 96:111], DISPARITY, rtol=1e-5)  # within 15 px
+    np.testing.assert_array_equal(fused[:, 112:], network[:, 112:])  # none in the box
+
+
+def test_nothing_measured_leaves_the_network_unchanged():
+    flat = np.full((HEIGHT, WIDTH, 3), 90, np.uint8)
+    network = np.linspace(1.0, 9.0, HEIGHT * WIDTH, dtype=np.float32).reshape(HEIGHT, WIDTH)
+    fused, measured = StereoDepthFusion(40).fuse(flat, flat, network)
+    assert measured == 0.0
+    np.testing.assert_array_equal(fused, network)
+
+
+def test_fusion_brings_a_rendered_drive_close_to_the_true_depth(tmp_path):
+    """On a ``sganvo-synth`` frame, a flat prior fused with stereo lands near depth_2."""
+    synthesize(tmp_path, "00", 1, (416, 128), seed=3)
+    sequence = KittiSequence(tmp_path, "00")
+    frame, truth = sequence.frame(0), sequence.depth(0)
+    fx_b = frame.intrinsics[0, 0] * frame.baseline
+    prior = np.full(truth.shape, fx_b / 15.0, np.float32)  # "everything is 15 m away"
+    fused, _ = StereoDepthFusion(125).fuse(frame.left, frame.right, prior)
+
+    def abs_rel(disparity):
+        mask = (truth > 1e-3) & (truth < 80)
+        depth = np.clip(fx_b / disparity[mask], 1e-3, 80)
+        return float(np.mean(np.abs(depth - truth[mask]) / truth[mask]))
+
+    assert abs_rel(prior) > 0.4
+    assert abs_rel(fused) < 0.2
+
+
+@pytest.mark.parametrize(
+    ("settings", "words"),
+    [
+        ({"block_size": 4}, "block_size must be an odd"),
+        ({"fill_window": 0}, "fill_window must be an odd"),
+        ({"uniqueness_ratio": 101}, "uniqueness_ratio"),
+        ({"min_disparity_px": 0.0}, "min_disparity_px"),
+    ],
+)
+def test_bad_settings_name_themselves(settings, words):
+    with pytest.raises(ValueError, match=words):
+        StereoDepthConfig(**settings)
+
+
+def test_a_network_map_of_another_size_is_refused():
+    left, right = _pair()
+    with pytest.raises(ValueError, match="differ in size"):
+        StereoDepthFusion(40).fuse(left, right, np.ones((HEIGHT, WIDTH - 1), np.float32))
