@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import statistics
 import subprocess
@@ -22,15 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+from machine import cpu_name
 
 
 def _peak_rss_mb() -> float:
@@ -127,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(json.loads(result.stdout.strip().splitlines()[-1]))
     print(
         f"SGANVO inference step, batch 1, torch.no_grad, {args.steps} timed steps after "
-        f"{args.warmup} warm-up; {_cpu_name()}, {os.cpu_count()} logical CPUs, "
+        f"{args.warmup} warm-up; {cpu_name()}, {os.cpu_count()} logical CPUs, "
         f"{rows[0]['threads']} torch threads\n"
     )
     print(_table(rows))

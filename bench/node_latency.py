@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from machine import cpu_name
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -38,13 +38,6 @@ from sganvo_ros.ros_conversion import (
     ns_to_stamp,
     stamp_to_ns,
 )
-
-
-def _cpu() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return f"{line.split(':', 1)[1].strip()}, {os.cpu_count()} cores"
-    return platform.processor()
 
 
 def _checkpoint(path: str, work: Path) -> tuple[Path, str]:
@@ -187,7 +180,8 @@ def main(argv: list[str] | None = None) -> int:
             recorder.close()
         threads = max(1, (os.cpu_count() or 1) - 1)  # vo_node's default torch_threads
         odometer_mean, odometer_p95 = measure_odometer(checkpoint, frames, threads)
-    print(f"vo_node over DDS, {args.size} stereo, {label}, on {_cpu()}\n")
+    machine = f"{cpu_name()}, {os.cpu_count()} cores"
+    print(f"vo_node over DDS, {args.size} stereo, {label}, on {machine}\n")
     print("| input rate | sent | received | frames/s | latency p50 | latency p95 |")
     print("|---:|---:|---:|---:|---:|---:|")
     for r in results:

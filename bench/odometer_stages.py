@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -25,6 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from machine import cpu_name
 
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
@@ -45,13 +45,6 @@ STAGES = {
     "+ motion refinement, 20 steps/level": OdometerConfig(stereo_depth=False),
     "+ stereo depth fusion (the node's default)": OdometerConfig(),
 }
-
-
-def _cpu_name() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or "unknown CPU"
 
 
 def main() -> None:
@@ -106,7 +99,7 @@ def main() -> None:
         )
 
     print(
-        f"{len(frames)} frames at 416x128, {args.threads} thread(s), {_cpu_name()}, "
+        f"{len(frames)} frames at 416x128, {args.threads} thread(s), {cpu_name()}, "
         f"torch {torch.__version__}, {checkpoint.name}\n"
     )
     print("| odometer | ms mean | ms p95 | t_rel % | r_rel deg/100m | ATE m | Abs Rel |")

@@ -19,26 +19,19 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_name] = "1"
 
 import argparse  # noqa: E402
-import platform  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+from machine import cpu_name  # noqa: E402
 
 from sganvo_ros.data.camera_rig import kitti_rig  # noqa: E402
 from sganvo_ros.data.synth import parse_size, right_camera_pose, synthesize  # noqa: E402
 from sganvo_ros.data.synth_drive import random_drive, trajectory_drive  # noqa: E402
 from sganvo_ros.data.synth_world import SynthWorld  # noqa: E402
 from sganvo_ros.pose_file import read_poses  # noqa: E402
-
-
-def _cpu_name() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or "unknown CPU"
 
 
 def main() -> None:
@@ -77,7 +70,7 @@ def main() -> None:
     drive_name = args.trajectory.name if args.trajectory else "random drive"
     print(
         f"sganvo-synth speed, {drive_name}, {width}x{height}, {args.frames} frames, 1 thread, "
-        f"{_cpu_name()}"
+        f"{cpu_name()}"
     )
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print()
