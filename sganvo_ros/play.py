@@ -19,6 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader
@@ -26,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 
 LOG = logging.getLogger("sganvo_ros.play")
 MATCH_SETTLE_S = 0.5
+DELIVERY_TIMEOUT_S = 5.0  # how long the last messages may take to be acknowledged
 
 
 class BagPlayError(ValueError):
@@ -107,6 +109,14 @@ class Player:
                 return True
             time.sleep(0.01)
         return False
+
+    def wait_until_delivered(self, timeout_s: float = DELIVERY_TIMEOUT_S) -> bool:
+        """Wait until reliable subscribers acknowledged every message; False on timeout.
+
+        Without it the process could exit while the last messages are still in flight.
+        """
+        timeout = Duration(nanoseconds=int(timeout_s * 1e9))
+        return all(p.wait_for_all_acked(timeout) for p in self.publishers.values())
 
     def play_once(self) -> None:
         """Publish the bag once, paced by its receive times over ``rate``."""
@@ -191,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
             player.play_once()
             if not args.loop:
                 break
+        if not player.wait_until_delivered():
+            LOG.warning("some messages were not acknowledged within %.0f s", DELIVERY_TIMEOUT_S)
         LOG.info(
             "published %d messages on %d topics in %.1f s",
             player.published,

@@ -44,7 +44,7 @@ def listener():
     spinner.close()
 
 
-def test_replays_every_message_unchanged_with_the_recorded_timing(bag, listener):
+def test_replays_every_message_unchanged_with_the_recorded_timing(bag, listener, caplog):
     spinner, node = listener
     types, expected = _bag_messages(bag)
     received = {topic: [] for topic in types}
@@ -63,6 +63,7 @@ def test_replays_every_message_unchanged_with_the_recorded_timing(bag, listener)
     rate = 4.0
     assert main([str(bag), "--rate", str(rate), "--clock", "--wait-for-subscribers", "20"]) == 0
     elapsed = time.monotonic() - start
+    assert "not acknowledged" not in caplog.text  # it exits once the listener has them all
     wait_until(
         lambda: all(len(received[t]) == FRAMES for t in types), 20, "every replayed message"
     )
