@@ -10,7 +10,7 @@ and error images return to zero, but the previous image is kept, so the step acr
 reset is still estimated from the two real frames around it and the trajectory never jumps.
 
 Each frame's motion from the pose network is refined by direct photometric alignment
-under the network's own depth (:mod:`sganvo_ros.motion_refinement`), unless
+under the frame's depth (:mod:`sganvo_ros.motion_refinement`), unless
 ``refine_iterations`` is 0: the network gives the start and the metric scale, the
 alignment the precision.
 
@@ -20,8 +20,8 @@ network's depth is corrected wherever the stereo pair measures disparity
 under and what the estimate returns. And a stereo photometric check: the disparity should
 map the right image onto the left one; the mean absolute residual of that warp grows where
 depth, and with it the metric scale of the motion, is unreliable. It inflates the reported
-covariance (see :class:`OdometerConfig`). Without a right image the odometer is the paper's
-monocular test set-up: network depth, motion from the left stream.
+covariance (see :class:`OdometerConfig`). Without a right image the depth, and with it the
+metric scale, is the network's alone, as in the paper's monocular test set-up.
 """
 
 from __future__ import annotations
