@@ -16,9 +16,11 @@ from typing import Any
 import torch
 
 from sganvo_ros.model import SGANVO, SGANVOConfig
+from sganvo_ros.model.config import VERSION_1_FIELDS
 
 FORMAT = "sganvo_ros.checkpoint"
-VERSION = 1
+VERSION = 2  # 2 added the config fields of VERSION_1_FIELDS; version 1 files still load
+READABLE_VERSIONS = (1, 2)
 
 _PLAIN = (bool, int, float, str, type(None))
 
@@ -119,16 +121,20 @@ def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> Check
             f"checkpoint {path} is not an sganvo_ros checkpoint (format {tag!r}, "
             f"expected {FORMAT!r})"
         )
-    if payload.get("version") != VERSION:
+    version = payload.get("version")
+    if version not in READABLE_VERSIONS:
         raise CheckpointError(
-            f"checkpoint {path} has format version {payload.get('version')!r}; this "
-            f"sganvo_ros reads version {VERSION}"
+            f"checkpoint {path} has format version {version!r}; this sganvo_ros reads "
+            f"versions {', '.join(map(str, READABLE_VERSIONS))}"
         )
     missing = sorted({"config", "model_state"} - set(payload))
     if missing:
         raise CheckpointError(f"checkpoint {path} lacks {', '.join(missing)}")
+    config_dict = payload["config"]
+    if version == 1 and isinstance(config_dict, dict):
+        config_dict = {**VERSION_1_FIELDS, **config_dict}
     try:
-        config = SGANVOConfig.from_dict(payload["config"])
+        config = SGANVOConfig.from_dict(config_dict)
     except (TypeError, ValueError) as error:
         raise CheckpointError(
             f"checkpoint {path} holds an invalid config: {_first_line(error)}"
@@ -141,9 +147,28 @@ def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> Check
     )
 
 
+def non_finite_tensors(state: dict[str, Any]) -> list[str]:
+    """Names of the tensors of a state dict that hold a NaN or an infinity."""
+    return [
+        name
+        for name, value in state.items()
+        if isinstance(value, torch.Tensor)
+        and value.is_floating_point()
+        and not bool(torch.isfinite(value).all())
+    ]
+
+
 def load_model(path: str | os.PathLike, device: Any = "cpu") -> SGANVO:
-    """Build the network a checkpoint describes, load its weights, in ``eval()`` mode."""
+    """Build the network a checkpoint describes, load its weights, in ``eval()`` mode.
+
+    Weights with a NaN or an infinity are refused: such a network computes nothing but NaN,
+    which downstream would pass for a trajectory that never moved.
+    """
     checkpoint = load_checkpoint(path, map_location=device)
+    bad = non_finite_tensors(checkpoint.model_state)
+    if bad:
+        shown = ", ".join(bad[:3]) + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
+        raise CheckpointError(f"checkpoint {path} has non-finite weights in {shown}")
     model = SGANVO(checkpoint.config)
     try:
         model.load_state_dict(checkpoint.model_state)

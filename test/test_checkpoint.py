@@ -1,5 +1,6 @@
 """Checkpoints: a round trip, and one clear error line for every kind of bad file."""
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from sganvo_ros.checkpoint import (
     save_checkpoint,
 )
 from sganvo_ros.model import SGANVO, SGANVOConfig, SGANVOCritics
+from sganvo_ros.model.config import VERSION_1_FIELDS
 
 LITE_LIMIT_BYTES = 25 * 1024 * 1024
 
@@ -106,7 +108,22 @@ def test_wrong_version(tmp_path: Path) -> None:
     path = tmp_path / "future.pt"
     torch.save({"format": FORMAT, "version": VERSION + 1, "config": {}}, path)
     message = _error_line(path)
-    assert f"version {VERSION + 1}" in message and f"reads version {VERSION}" in message
+    assert f"version {VERSION + 1}" in message and f"reads versions 1, {VERSION}" in message
+
+
+def test_version_1_files_load_as_the_architecture_they_were(tmp_path: Path) -> None:
+    """Version 1 had no pose_norm or decoder_upsampling: no GroupNorm, nearest up-sampling."""
+    legacy = dataclasses.replace(tiny_config(), **VERSION_1_FIELDS)
+    model = SGANVO(legacy)
+    config = {k: v for k, v in legacy.to_dict().items() if k not in VERSION_1_FIELDS}
+    path = tmp_path / "v1.pt"
+    torch.save(
+        {"format": FORMAT, "version": 1, "config": config, "model_state": model.state_dict()},
+        path,
+    )
+    loaded = load_model(path)
+    assert loaded.config == legacy
+    assert loaded.config != tiny_config()
 
 
 def test_truncated_file(tmp_path: Path) -> None:
@@ -146,3 +163,17 @@ def test_lite_checkpoint_fits_the_package_limit(tmp_path: Path) -> None:
     path = tmp_path / "lite.pt"
     save_checkpoint(path, cfg, SGANVO(cfg).state_dict())
     assert path.stat().st_size <= LITE_LIMIT_BYTES
+
+
+def test_non_finite_weights_are_refused_by_name(tmp_path: Path) -> None:
+    model = SGANVO(tiny_config())
+    state = model.state_dict()
+    state["pose_net.rotation.0.weight"][0, 0] = float("nan")
+    state["depth_net.branches.0.out.bias"][0] = float("inf")
+    path = tmp_path / "nan.pt"
+    save_checkpoint(path, tiny_config(), state)
+    with pytest.raises(CheckpointError) as info:
+        load_model(path)
+    message = str(info.value)
+    assert "\n" not in message and str(path) in message and "non-finite weights" in message
+    assert "pose_net.rotation.0.weight" in message and "depth_net.branches.0.out.bias" in message

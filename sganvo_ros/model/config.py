@@ -21,6 +21,7 @@ _TUPLE_FIELDS = (
     "subpixel_channels",
     "pose_channels",
     "pose_fc_channels",
+    "pose_pool_size",
 )
 
 
@@ -36,6 +37,8 @@ def _typed(name: str, annotation: str, value: Any) -> Any:
         return value
     if annotation == "float" and isinstance(value, int | float) and not isinstance(value, bool):
         return float(value)
+    if annotation == "str" and isinstance(value, str):
+        return value
     raise ValueError(f"config {name} must be {annotation}, got {value!r}")
 
 
@@ -67,6 +70,10 @@ class SGANVOConfig:
     pose_fc_channels: tuple[int, ...] = (512, 512)
     pose_translation_scale: float = 1.0
     pose_rotation_scale: float = 0.1
+    pose_norm: str = "group"
+    pose_activation: str = "elu"
+    pose_pool_size: tuple[int, ...] = (1, 4)
+    decoder_upsampling: str = "subpixel"
 
     def __post_init__(self) -> None:
         for field in fields(self):
@@ -103,6 +110,16 @@ class SGANVOConfig:
             )
         if self.pose_translation_scale <= 0 or self.pose_rotation_scale <= 0:
             raise ValueError("config pose output scales must be > 0")
+        for name, allowed in CHOICES.items():
+            value = getattr(self, name)
+            if value not in allowed:
+                raise ValueError(
+                    f"config {name} must be one of {', '.join(allowed)}, got {value!r}"
+                )
+        if len(self.pose_pool_size) != 2:
+            raise ValueError(
+                f"config pose_pool_size must be [rows, columns], got {list(self.pose_pool_size)}"
+            )
         multiple = self.size_multiple
         for name, size in (("height", self.height), ("width", self.width)):
             if size < multiple or size % multiple:
@@ -164,6 +181,26 @@ class SGANVOConfig:
         base.update(overrides)
         return cls(**base)
 
+
+# The values of the string fields. ``pose_norm``: GroupNorm after every PoseNet convolution
+# (``group``) or none, as before version 2 of the checkpoints; ``pose_activation``: of the
+# pose heads' hidden layers, ELU (a unit can never go silent for every input) or ReLU;
+# ``decoder_upsampling``: how
+# each depth decoder level brings the coarser features up, a sub-pixel convolution as the
+# paper says (``subpixel``) or nearest-neighbour up-sampling and a convolution (``nearest``).
+CHOICES: dict[str, tuple[str, ...]] = {
+    "pose_norm": ("group", "none"),
+    "pose_activation": ("elu", "relu"),
+    "decoder_upsampling": ("subpixel", "nearest"),
+}
+
+# What checkpoints of format version 1 were, before these fields existed.
+VERSION_1_FIELDS: dict[str, Any] = {
+    "pose_norm": "none",
+    "pose_activation": "relu",
+    "pose_pool_size": [1, 1],
+    "decoder_upsampling": "nearest",
+}
 
 PRESETS: dict[str, SGANVOConfig] = {
     # The paper's set-up (416x128, N=3, L=2, sub-pixel branch 64/32/4); widths it does not

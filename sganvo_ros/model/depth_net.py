@@ -5,6 +5,13 @@ as the paper takes from SuperDepth and ESPCN: three stride-1 convolutions (64, 3
 ``2**2 = 4`` channels in the paper preset) and a PixelShuffle that turns the 4 channels into
 one disparity map at twice the resolution, so the finest output is full size while no
 decoder layer runs at full size.
+
+Between decoder levels the paper also replaces the *UpSample* of the features by a sub-pixel
+convolution (``decoder_upsampling: subpixel``): a 3x3 convolution at the coarse size to four
+times the channels, then a PixelShuffle. It costs the same multiply-accumulates as the
+nearest-neighbour up-sampling followed by a 3x3 convolution at the fine size that it
+replaces (``nearest``, the version 1 checkpoints), and learns the up-scaling instead of
+copying pixels.
 """
 
 from __future__ import annotations
@@ -59,7 +66,9 @@ class DepthNet(nn.Module):
         # Decoder level k (k = len(dec)-1 ... 0) sits at 1/2**(k+1) of the input; its input is
         # the level above (the encoder bottleneck for the coarsest) and the encoder skip.
         above = (*dec[1:], enc[-1])
-        self.upconvs = nn.ModuleList(conv(above[k], dec[k]) for k in range(len(dec)))
+        self.subpixel_upsampling = config.decoder_upsampling == "subpixel"
+        factor = _UPSCALE**2 if self.subpixel_upsampling else 1
+        self.upconvs = nn.ModuleList(conv(above[k], factor * dec[k]) for k in range(len(dec)))
         self.iconvs = nn.ModuleList(conv(dec[k] + enc[k], dec[k]) for k in range(len(dec)))
         fraction = (config.initial_disparity - self.min_disparity) / (
             self.max_disparity - self.min_disparity
@@ -77,8 +86,11 @@ class DepthNet(nn.Module):
             skips.append(x)
         disparities = []
         for k in reversed(range(len(self.upconvs))):
-            x = F.interpolate(x, size=skips[k].shape[-2:], mode="nearest")
-            x = F.elu(self.upconvs[k](x))
+            if self.subpixel_upsampling:
+                x = F.pixel_shuffle(self.upconvs[k](x), _UPSCALE)
+            else:
+                x = self.upconvs[k](F.interpolate(x, size=skips[k].shape[-2:], mode="nearest"))
+            x = F.elu(x)
             x = F.elu(self.iconvs[k](torch.cat([x, skips[k]], dim=1)))
             logits = self.branches[k](x)
             span = self.max_disparity - self.min_disparity

@@ -11,12 +11,16 @@ from torch import nn
 from sganvo_ros.model.config import SGANVOConfig
 from sganvo_ros.model.layers import conv
 
+_ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU}
 
-def _head(in_channels: int, hidden: tuple[int, ...], scale: float) -> nn.Sequential:
+
+def _head(
+    in_channels: int, hidden: tuple[int, ...], scale: float, activation: str
+) -> nn.Sequential:
     widths = (in_channels, *hidden)
     layers: list[nn.Module] = []
     for a, b in pairwise(widths):
-        layers += [nn.Linear(a, b), nn.ReLU(inplace=True)]
+        layers += [nn.Linear(a, b), _ACTIVATIONS[activation]()]
     out = nn.Linear(widths[-1], 3)
     with torch.no_grad():
         # Near-zero first estimates: early reconstructions are then close to I_{t-1}, whose
@@ -37,28 +41,60 @@ class _Scale(nn.Module):
         return x * self.scale
 
 
+_GROUP_CHANNELS = 8  # channels per GroupNorm group
+
+
+def _norm(channels: int, kind: str) -> nn.Module:
+    if kind == "none":
+        return nn.Identity()
+    return nn.GroupNorm(max(1, channels // _GROUP_CHANNELS), channels)
+
+
 class PoseNet(nn.Module):
     """``[I_{t-1}, I_t, R^0_t] -> [tx, ty, tz, rx, ry, rz]``, the pose vector of ``T_prev_cur``.
 
     Translation and rotation come from two separate groups of fully connected layers after
-    the last convolution (the paper's decoupling); both read the globally averaged features,
-    which keeps the heads independent of the image size.
+    the last convolution (the paper's decoupling). Both read the last feature map averaged
+    over a ``pose_pool_size`` grid of cells: at 416x128 the map is 1x4 and the 1x4 grid is
+    the paper's flattening, so the heads know where in the image a feature lies (a turn
+    shifts every column alike, a forward motion pushes the left and right ones apart), while
+    other image sizes still give the heads their fixed input. A single cell (the global
+    mean, version 1 checkpoints) throws that away and learns turns several times slower.
+
+    With ``pose_norm: group`` each convolution is followed by a GroupNorm. Without it the
+    averaged features of unnormalised ReLU convolutions barely depend on the input (0.4 %
+    across frames at initialisation) and the heads' ReLUs die one by one until the output
+    is a constant (``docs/model.md``, "The pose collapse").
     """
 
     def __init__(self, config: SGANVOConfig) -> None:
         super().__init__()
         widths = (6 + config.r0_channels, *config.pose_channels)
         self.convs = nn.ModuleList(conv(a, b, stride=2) for a, b in pairwise(widths))
+        self.norms = nn.ModuleList(_norm(b, config.pose_norm) for b in config.pose_channels)
+        self.pool_size = tuple(config.pose_pool_size)
+        pooled = widths[-1] * self.pool_size[0] * self.pool_size[1]
         self.translation = _head(
-            widths[-1], config.pose_fc_channels, config.pose_translation_scale
+            pooled,
+            config.pose_fc_channels,
+            config.pose_translation_scale,
+            config.pose_activation,
         )
-        self.rotation = _head(widths[-1], config.pose_fc_channels, config.pose_rotation_scale)
+        self.rotation = _head(
+            pooled, config.pose_fc_channels, config.pose_rotation_scale, config.pose_activation
+        )
 
     def forward(
         self, previous: torch.Tensor, current: torch.Tensor, r0: torch.Tensor
     ) -> torch.Tensor:
-        x = torch.cat([previous, current, r0], dim=1)
-        for layer in self.convs:
-            x = F.relu(layer(x))
-        features = x.mean(dim=(2, 3))
+        features = self.features(previous, current, r0)
         return torch.cat([self.translation(features), self.rotation(features)], dim=1)
+
+    def features(
+        self, previous: torch.Tensor, current: torch.Tensor, r0: torch.Tensor
+    ) -> torch.Tensor:
+        """Return the pooled features both heads read, ``[B, C]`` (the collapse tests watch)."""
+        x = torch.cat([previous, current, r0], dim=1)
+        for layer, norm in zip(self.convs, self.norms, strict=True):
+            x = F.relu(norm(layer(x)))
+        return F.adaptive_avg_pool2d(x, self.pool_size).flatten(1)
