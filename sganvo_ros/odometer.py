@@ -37,7 +37,12 @@ import torch
 import torch.nn.functional as F
 
 from sganvo_ros.checkpoint import load_model
-from sganvo_ros.geometry import disparity_to_depth, scale_intrinsics
+from sganvo_ros.geometry import (
+    disparity_to_depth,
+    mat_to_pose_vec,
+    pose_vec_to_mat,
+    scale_intrinsics,
+)
 from sganvo_ros.model import SGANVO
 from sganvo_ros.motion_refinement import RefinementConfig, refine_motion
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
@@ -128,6 +133,22 @@ class OdometryEstimate:
     step_covariance: np.ndarray  # [6, 6] of t_prev_cur, previous camera axes
     pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
     hidden_reset: bool  # the reset policy zeroed the recurrent state before this frame
+    # The network alone, the paper's method: its own motion, chained, before the refinement.
+    # It is what the odometer would give with refine_iterations 0 (the stereo fusion never
+    # reaches the network), so one pass scores the network and the whole odometer side by side.
+    network_t_prev_cur: np.ndarray  # [4, 4]
+    network_t_odom_cam: np.ndarray  # [4, 4]
+    network_depth: np.ndarray  # [h, w] the network's own depth (``depth`` without fusion)
+
+
+def _rigid_float64(transform: torch.Tensor) -> np.ndarray:
+    """Return a float32 motion in float64, its rotation rebuilt exactly orthonormal.
+
+    A float32 rotation is orthonormal to about 1e-7 only; chained over a drive the error
+    grows, and a pose message's quaternion (always a rotation) no longer says the same as
+    the matrix it came from.
+    """
+    return pose_vec_to_mat(mat_to_pose_vec(transform.double())).cpu().numpy()
 
 
 class Odometer:
@@ -162,6 +183,7 @@ class Odometer:
         """Forget everything: hidden states, previous frame, pose, covariance and stamps."""
         self._state = self.model.initial_state(1, device=self.device, dtype=torch.float32)
         self._pose = np.eye(4)
+        self._network_pose = np.eye(4)
         self._pose_covariance = np.zeros((6, 6))
         self._frames_in_window = 0
         self._last_stamp_ns: int | None = None
@@ -213,7 +235,10 @@ class Odometer:
                 )
         self._state = state.detach()
         self._frames_in_window += 1
-        t_prev_cur = np.eye(4) if first else motion.double().cpu().numpy()
+        t_prev_cur = np.eye(4) if first else _rigid_float64(motion)
+        network_t_prev_cur = np.eye(4) if first else _rigid_float64(out.t_prev_cur[0])
+        self._network_pose = self._network_pose @ network_t_prev_cur
+        depth_m = depth[0, 0].float().cpu().numpy()
         step_covariance = np.zeros((6, 6)) if first else self._step_covariance(residual)
         rotation = np.zeros((6, 6))
         rotation[:3, :3] = rotation[3:, 3:] = self._pose[:3, :3]
@@ -227,13 +252,16 @@ class Odometer:
             t_odom_cam=self._pose.copy(),
             t_prev_cur=t_prev_cur,
             dt_s=dt_s,
-            depth=depth[0, 0].float().cpu().numpy(),
+            depth=depth_m,
             intrinsics=k_net.double().cpu().numpy(),
             stereo_residual=residual,
             stereo_measured=measured,
             step_covariance=step_covariance,
             pose_covariance=self._pose_covariance.copy(),
             hidden_reset=hidden_reset,
+            network_t_prev_cur=network_t_prev_cur,
+            network_t_odom_cam=self._network_pose.copy(),
+            network_depth=depth_m if depth is out.depth else out.depth[0, 0].float().cpu().numpy(),
         )
         self._index += 1
         return estimate

@@ -9,7 +9,7 @@ from vo_testkit import make_checkpoint, synthetic_drive
 from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.kitti2bag import convert
 from sganvo_ros.evaluate.cli import main
-from sganvo_ros.odometer import Odometer
+from sganvo_ros.odometer import Odometer, OdometerConfig
 from sganvo_ros.pose_file import read_poses
 
 FRAMES = 12
@@ -49,7 +49,20 @@ def test_kitti_folder_gives_trajectory_depth_and_scores(inputs, tmp_path, capsys
     assert report["odometry"]["ate_m"] > 0
     assert report["depth"]["images"] == FRAMES and report["depth"]["abs_rel"] > 0
     table = capsys.readouterr().out
-    assert "ATE m" in table and "Abs Rel" in table
+    assert "ATE m" in table and "Abs Rel" in table and "yaw corr" in table
+
+    # The network alone, scored in the same pass: what refine_iterations 0 gives.
+    _, network_poses = read_poses(out / "trajectory_network.txt")
+    raw = Odometer.from_checkpoint(checkpoint, config=OdometerConfig(refine_iterations=0))
+    for frame, pose in zip(open_stereo_source(root, "00"), network_poses, strict=True):
+        estimate = raw.step(
+            frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+        )
+        np.testing.assert_allclose(pose, estimate.t_odom_cam, atol=1e-8)
+    network = report["network"]
+    assert network["odometry"]["ate_m"] > 0 and network["motion"]["frames"] == FRAMES - 1
+    assert network["depth"]["images"] == FRAMES
+    assert "network alone" in table
 
 
 def test_bag_gives_the_same_trajectory_as_its_kitti_folder(inputs, tmp_path):

@@ -6,6 +6,11 @@ frame's camera frame), ``times.txt``, ``depth/NNNNNN.png`` (KITTI 16-bit depth P
 network size), ``metrics.json`` and, with ground truth, ``gt.txt`` and ``top_view.png``.
 Odometry is scored when the source has ground-truth poses; depth when it is a KITTI root
 whose sequence has ``depth_2/`` (the synthetic drives).
+
+The same pass also scores the network alone, the paper's method (its own motion chained
+and its own depth, before the refinement and the stereo fusion): ``trajectory_network.txt``
+and the ``network`` part of ``metrics.json``, a second row of the printed table. A whole
+odometer that scores well can then never hide a network that stopped following the motion.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from tqdm import tqdm
 
 from sganvo_ros.evaluate.alignment import ALIGNMENTS
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
+from sganvo_ros.evaluate.motion import motion_agreement
 from sganvo_ros.evaluate.plots import plot_top_view
 from sganvo_ros.evaluate.trajectory import (
     OdometryEvalConfig,
@@ -31,6 +37,8 @@ from sganvo_ros.evaluate.trajectory import (
 from sganvo_ros.pose_file import write_poses
 
 LOG = logging.getLogger(__name__)
+# The odometer as configured, and the network alone inside it (see the module docstring).
+PATHS = ("odometer", "network")
 
 
 def score_odometry(
@@ -53,22 +61,42 @@ def write_trajectory(path: Path, frames: np.ndarray, poses: np.ndarray) -> None:
 
 
 def summary_table(report: dict) -> str:
-    """One row with the headline numbers of a report (``-`` where not scored)."""
+    """Return the headline numbers of a report, a row per path scored (``-``: not scored)."""
     from sganvo_ros.evaluate.cli import format_table  # cli imports this module
 
-    odometry = report.get("odometry") or {}
-    depth = report.get("depth") or {}
-    header = ("frames", "t_rel %", "r_rel deg/100m", "ATE m", "RPE m", "Abs Rel", "d<1.25")
-    row = [
-        report["frames"],
-        odometry.get("t_rel_percent"),
-        odometry.get("r_rel_deg_per_100m"),
-        odometry.get("ate_m"),
-        odometry.get("rpe_trans_m"),
-        depth.get("abs_rel"),
-        depth.get("a1"),
-    ]
-    return format_table(header, [row])
+    header = (
+        "",
+        "frames",
+        "t_rel %",
+        "r_rel deg/100m",
+        "ATE m",
+        "RPE m",
+        "yaw corr",
+        "Abs Rel",
+        "d<1.25",
+    )
+    rows = []
+    paths = [("odometer", report)]
+    if report.get("network") is not None:
+        paths.append(("network alone", report["network"]))
+    for name, part in paths:
+        odometry = part.get("odometry") or {}
+        depth = part.get("depth") or {}
+        motion = part.get("motion") or {}
+        rows.append(
+            [
+                name,
+                report["frames"],
+                odometry.get("t_rel_percent"),
+                odometry.get("r_rel_deg_per_100m"),
+                odometry.get("ate_m"),
+                odometry.get("rpe_trans_m"),
+                motion.get("yaw_correlation"),
+                depth.get("abs_rel"),
+                depth.get("a1"),
+            ]
+        )
+    return format_table(header, rows)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -132,8 +160,9 @@ def run(args: argparse.Namespace) -> int:
         else None
     )
     depth_config = DepthEvalConfig()
-    depth_scores = DepthEvaluation(depth_config)
-    frames, poses, stamps, gt_poses, times = [], [], [], [], []
+    depth_scores = {path: DepthEvaluation(depth_config) for path in PATHS}
+    frames, stamps, gt_poses, times = [], [], [], []
+    poses: dict[str, list[np.ndarray]] = {path: [] for path in PATHS}
     source = open_stereo_source(args.bag, args.sequence)
     for position, frame in enumerate(tqdm(source, desc=f"odometry {name}", unit="frame")):
         start = time.perf_counter()
@@ -142,23 +171,54 @@ def run(args: argparse.Namespace) -> int:
         )
         times.append(time.perf_counter() - start)
         frames.append(frame.index)
-        poses.append(estimate.t_odom_cam)
+        poses["odometer"].append(estimate.t_odom_cam)
+        poses["network"].append(estimate.network_t_odom_cam)
         stamps.append(frame.stamp_ns)
         gt_poses.append(frame.gt_pose)
         if position % args.depth_every:
             continue
         write_depth_png(out / "depth" / f"{frame.index:06d}.png", estimate.depth)
         gt_depth = None if kitti is None else kitti.depth(position)
-        if gt_depth is not None:
-            scored = evaluate_depth_map(gt_depth, estimate.depth, depth_config, f"{frame.index}")
+        if gt_depth is None:
+            continue
+        for path, depth in (("odometer", estimate.depth), ("network", estimate.network_depth)):
+            scored = evaluate_depth_map(gt_depth, depth, depth_config, f"{frame.index}")
             if scored is not None:
-                depth_scores.images.append(scored)
+                depth_scores[path].images.append(scored)
     if not frames:
         raise ValueError(f"{args.bag}: no stereo frames")
-    frame_array, pose_array = np.asarray(frames), np.stack(poses)
-    write_trajectory(out / "trajectory.txt", frame_array, pose_array)
+    frame_array = np.asarray(frames)
+    write_trajectory(out / "trajectory.txt", frame_array, np.stack(poses["odometer"]))
+    write_trajectory(out / "trajectory_network.txt", frame_array, np.stack(poses["network"]))
     first = stamps[0]
     (out / "times.txt").write_text("".join(f"{(s - first) * 1e-9:.6f}\n" for s in stamps))
+    parts = {
+        path: {
+            "odometry": None,
+            "motion": None,
+            "depth": depth_scores[path].to_dict() if depth_scores[path].images else None,
+        }
+        for path in PATHS
+    }
+    if all(p is not None for p in gt_poses):
+        gt_array = np.stack(gt_poses)
+        write_trajectory(out / "gt.txt", frame_array, gt_array)
+        for path in PATHS:
+            matched = match_trajectories(
+                frame_array, gt_array, frame_array, np.stack(poses[path]), name=name
+            )
+            evaluation = evaluate_matched(matched, OdometryEvalConfig(alignment=args.align))
+            parts[path]["odometry"] = evaluation.to_dict()
+            parts[path]["motion"] = motion_agreement(matched).to_dict()
+            if path == "odometer":
+                plot_top_view(
+                    out / "top_view.png",
+                    evaluation.gt_positions,
+                    evaluation.est_positions,
+                    f"{name} (alignment: {args.align})",
+                )
+    else:
+        LOG.warning("%s has no ground-truth poses: odometry is not scored", args.bag)
     report: dict = {
         "checkpoint": str(args.checkpoint),
         "source": str(args.bag),
@@ -169,24 +229,9 @@ def run(args: argparse.Namespace) -> int:
             "mean": float(np.mean(times)),
             "p95": float(np.percentile(times, 95)),
         },
-        "odometry": None,
-        "depth": depth_scores.to_dict() if depth_scores.images else None,
+        **parts["odometer"],
+        "network": parts["network"],
     }
-    if all(p is not None for p in gt_poses):
-        gt_array = np.stack(gt_poses)
-        write_trajectory(out / "gt.txt", frame_array, gt_array)
-        evaluation = score_odometry(
-            frame_array, pose_array, frame_array, gt_array, args.align, name
-        )
-        report["odometry"] = evaluation.to_dict()
-        plot_top_view(
-            out / "top_view.png",
-            evaluation.gt_positions,
-            evaluation.est_positions,
-            f"{name} (alignment: {args.align})",
-        )
-    else:
-        LOG.warning("%s has no ground-truth poses: odometry is not scored", args.bag)
     (out / "metrics.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     print(summary_table(report))
     print(f"wrote {out}")
