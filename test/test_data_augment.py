@@ -1,10 +1,11 @@
 """The paper's augmentations keep a window's geometry true: checked against the renderer."""
 
+import cv2
 import numpy as np
 import pytest
 from photometric_testkit import stereo_error, temporal_error
 
-from sganvo_ros.data.augment import AugmentConfig, Window, augment_window
+from sganvo_ros.data.augment import AugmentConfig, Window, augment_window, edge_free_zoom
 from sganvo_ros.data.camera_rig import kitti_rig
 from sganvo_ros.data.synth import right_camera_pose
 from sganvo_ros.data.synth_drive import random_drive
@@ -80,20 +81,37 @@ def test_swap_with_flip_is_the_mirrored_rig(scene):
 
 
 def test_rotation_is_the_turned_camera(scene):
+    """Every pixel of a turned view is the scene seen by the turned, slightly zoomed camera."""
     rig, world, window, _, _ = scene
     out = augment_window(window, ONLY_ROTATION, np.random.default_rng(1))
     assert not np.allclose(out.gt_pose, window.gt_pose)
-    border = 8  # turned images repeat their edge pixels there
+    zoom = out.intrinsics[0, 0] / rig.intrinsics[0, 0]
+    assert 1.0 < zoom < 1.15 and out.intrinsics[1, 1] / rig.intrinsics[1, 1] == zoom
+    np.testing.assert_array_equal(out.intrinsics[:2, 2], rig.intrinsics[:2, 2])
     for t in range(2):
         turn = np.linalg.inv(window.gt_pose[t]) @ out.gt_pose[t]
         angle = np.degrees(np.arccos((np.trace(turn[:3, :3]) - 1) / 2))
         assert 0 < angle < np.sqrt(3) + 1e-9 and np.allclose(turn[:3, 3], 0, atol=1e-12)
-        expected, _ = world.render(out.gt_pose[t], rig.intrinsics, rig.width, rig.height)
-        inner = np.s_[border:-border, border:-border]
-        assert np.abs(out.left[t][inner] - np.clip(expected, 0, 1)[inner]).mean() < 0.02
+        expected, _ = world.render(out.gt_pose[t], out.intrinsics, rig.width, rig.height)
+        error = np.abs(out.left[t] - np.clip(expected, 0, 1))
+        assert error.mean() < 0.02
+        # No repeated-edge band: the outermost 8 pixels match the scene like the rest.
+        edges = np.concatenate([error[:8].ravel(), error[-8:].ravel()])
+        edges = np.concatenate([edges, error[:, :8].ravel(), error[:, -8:].ravel()])
+        assert edges.mean() < 0.02
         right_pose = right_camera_pose(window.gt_pose[t], rig.baseline) @ turn
-        expected, _ = world.render(right_pose, rig.intrinsics, rig.width, rig.height)
-        assert np.abs(out.right[t][inner] - np.clip(expected, 0, 1)[inner]).mean() < 0.02
+        expected, _ = world.render(right_pose, out.intrinsics, rig.width, rig.height)
+        assert np.abs(out.right[t] - np.clip(expected, 0, 1)).mean() < 0.02
+
+
+def test_edge_free_zoom_is_the_smallest_that_keeps_the_source():
+    rig = kitti_rig(416, 128)
+    yaw = cv2.Rodrigues(np.array([0.0, np.radians(1.0), 0.0]))[0]
+    zoom = edge_free_zoom(rig.intrinsics, yaw[None], rig.width, rig.height)
+    assert edge_free_zoom(rig.intrinsics, np.eye(3)[None], rig.width, rig.height) == 1.0
+    # A 1 degree turn moves the image about fx * tan(1 deg) pixels sideways.
+    shift = rig.intrinsics[0, 0] * np.tan(np.radians(1.0))
+    assert zoom == pytest.approx(1 + 2 * shift / (rig.width - 1), rel=0.05)
 
 
 def test_colour_jitter_is_one_transform_for_the_whole_window(scene):

@@ -10,7 +10,7 @@ from sganvo_ros.data.camera_rig import KITTI_BASELINE_M, kitti_rig
 from sganvo_ros.data.depth_png import read_depth_png, write_depth_png
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import main, synthesize
-from sganvo_ros.data.synth_drive import random_drive, trajectory_drive
+from sganvo_ros.data.synth_drive import random_drive, rotation_y, trajectory_drive
 from sganvo_ros.data.synth_world import GROUND, SynthWorld
 from sganvo_ros.pose_file import read_poses, write_poses
 
@@ -167,3 +167,21 @@ def test_cli_rejects_short_trajectory_and_existing_output(tmp_path, capsys):
     assert main(["--out", str(tmp_path / "p"), "--frames", "1", "--size", "64x32"]) == 0
     assert main(["--out", str(tmp_path / "p"), "--frames", "1", "--size", "64x32"]) == 2
     assert "not empty" in capsys.readouterr().err
+
+
+def test_start_drives_a_stretch_of_a_trajectory_from_the_origin(tmp_path, capsys):
+    """``--start`` rebases the stretch, so it starts at the origin like a KITTI sequence."""
+    turn = np.tile(np.eye(4), (8, 1, 1))
+    turn[:, 2, 3] = np.arange(8.0)  # one metre forward a frame
+    turn[4:, :3, :3] = rotation_y(0.3)
+    write_poses(tmp_path / "trajectory.txt", turn)
+    args = ["--frames", "3", "--size", "64x32", "--trajectory", str(tmp_path / "trajectory.txt")]
+    assert main(["--out", str(tmp_path / "o"), "--start", "3", *args]) == 0
+    _, written = read_poses(tmp_path / "o" / "poses/00.txt")
+    np.testing.assert_allclose(written[0], np.eye(4), atol=1e-12)
+    expected = np.linalg.inv(turn[3]) @ turn[3:6]
+    np.testing.assert_allclose(written, expected, atol=1e-12)
+    assert main(["--out", str(tmp_path / "p"), "--start", "6", *args]) == 2
+    assert "3 frames from 6" in capsys.readouterr().err
+    assert main(["--out", str(tmp_path / "q"), "--start", "2", "--frames", "3"]) == 2
+    assert "--start needs --trajectory" in capsys.readouterr().err

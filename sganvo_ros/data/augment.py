@@ -3,8 +3,10 @@
 * Colour jitter (Godard et al.): one random gamma, brightness and per-channel gain for every
   image of the window, left and right, so photometric losses still compare like with like.
 * Small rotations: each frame's cameras are turned about their own centres by a small random
-  rotation ``R_t``; the images are warped by ``K R_t^T K^-1`` and the poses become
+  rotation ``R_t``; the images are warped by ``K' R_t^T K^-1`` and the poses become
   ``T_world_cam R_t``, so the relative motions the pose network sees get new rotations.
+  ``K'`` zooms the focal length just enough (a few percent for 1 degree) that every output
+  pixel comes from the source image: a repeated-edge band would give the turn away.
   Both cameras of a frame turn alike, which is exact for the temporal geometry; the stereo
   pair stays rectified only up to ``sin(angle)`` (under 2% of the disparity for 1 degree).
 * Left-right swap with horizontal flip (Godard et al.): the flipped right image becomes the
@@ -70,17 +72,69 @@ def colour_jitter(window: Window, rng: np.random.Generator, config: AugmentConfi
     )
 
 
-def rotation_homography(intrinsics: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """Pixel map from a camera to the same camera turned by ``rotation`` (``R_old_new``)."""
-    return intrinsics @ rotation.T @ np.linalg.inv(intrinsics)
+def rotation_homography(
+    intrinsics: np.ndarray, rotation: np.ndarray, turned_intrinsics: np.ndarray | None = None
+) -> np.ndarray:
+    """Pixel map from a camera to the same camera turned by ``rotation`` (``R_old_new``).
+
+    ``turned_intrinsics`` are the turned camera's (default: the same ``intrinsics``).
+    """
+    target = intrinsics if turned_intrinsics is None else turned_intrinsics
+    return target @ rotation.T @ np.linalg.inv(intrinsics)
+
+
+def zoomed(intrinsics: np.ndarray, zoom: float) -> np.ndarray:
+    """Return the intrinsics with the focal lengths times ``zoom`` (principal point kept)."""
+    out = intrinsics.copy()
+    out[0, :2] *= zoom
+    out[1, 1] *= zoom
+    return out
+
+
+def edge_free_zoom(
+    intrinsics: np.ndarray, rotations: np.ndarray, width: int, height: int
+) -> float:
+    """Smallest zoom >= 1 at which every turned view sees only pixels of its source.
+
+    A turned image warped at the same focal length has a band at its edge where the source
+    had nothing, filled by repeating the edge; that band's width is the turn, a shortcut a
+    pose network learns instead of the scene's motion (``docs/training.md``). A slightly
+    longer focal length keeps every output pixel inside the source.
+    """
+    right, bottom = width - 1, height - 1
+    corners = np.array([[0, 0, 1], [right, 0, 1], [0, bottom, 1], [right, bottom, 1]])
+
+    def inside(zoom: float) -> bool:
+        back = np.linalg.inv(zoomed(intrinsics, zoom))
+        for rotation in rotations:
+            source = intrinsics @ rotation @ back @ corners.T
+            u, v = source[0] / source[2], source[1] / source[2]
+            if (u < 0).any() or (u > right).any() or (v < 0).any() or (v > bottom).any():
+                return False
+        return True
+
+    low, high = 1.0, 2.0
+    if inside(low):
+        return low
+    for _ in range(30):
+        middle = 0.5 * (low + high)
+        low, high = (low, middle) if inside(middle) else (middle, high)
+    return high
 
 
 def rotate(window: Window, rotations: np.ndarray) -> Window:
-    """Turn frame ``t``'s cameras by ``rotations[t]`` (``R_old_new``, one 3x3 per frame)."""
+    """Turn frame ``t``'s cameras by ``rotations[t]`` (``R_old_new``, one 3x3 per frame).
+
+    The turned cameras share one focal length, zoomed just enough that no output pixel
+    falls outside its source image (:func:`edge_free_zoom`); the window's intrinsics
+    become theirs.
+    """
     height, width = window.left.shape[1:3]
+    zoom = edge_free_zoom(window.intrinsics, rotations, width, height)
+    turned = zoomed(window.intrinsics, zoom)
     left, right = np.empty_like(window.left), np.empty_like(window.right)
     for t, rotation in enumerate(rotations):
-        homography = rotation_homography(window.intrinsics, rotation)
+        homography = rotation_homography(window.intrinsics, rotation, turned)
         for src, dst in ((window.left, left), (window.right, right)):
             dst[t] = cv2.warpPerspective(
                 src[t],
@@ -93,7 +147,7 @@ def rotate(window: Window, rotations: np.ndarray) -> Window:
     if window.gt_pose is not None:
         gt_pose = window.gt_pose.copy()
         gt_pose[:, :3, :3] = window.gt_pose[:, :3, :3] @ rotations
-    return Window(left, right, window.intrinsics, window.baseline, gt_pose)
+    return Window(left, right, turned, window.baseline, gt_pose)
 
 
 def swap_and_flip(window: Window, right_poses: np.ndarray | None) -> Window:

@@ -44,17 +44,32 @@ def right_camera_pose(left_pose: np.ndarray, baseline: float) -> np.ndarray:
     return right
 
 
-def make_drive(frames: int | None, seed: int, rig: CameraRig, trajectory: Path | None) -> Drive:
+def make_drive(
+    frames: int | None, seed: int, rig: CameraRig, trajectory: Path | None, start: int = 0
+) -> Drive:
+    """Return a random drive, or ``trajectory`` from pose ``start`` (rebased there if > 0).
+
+    Rebasing keeps KITTI's convention that a sequence starts at the origin, so any stretch
+    of a long trajectory is a drive of its own; from pose 0 the poses are kept as they are.
+    """
     if trajectory is None:
+        if start:
+            raise DataError("--start needs --trajectory")
         return random_drive(frames or DEFAULT_RANDOM_FRAMES, seed, rig.rate_hz)
     try:
         _, poses = read_poses(trajectory)
     except PoseFileError as err:
         raise DataError(str(err)) from None
-    if frames is not None:
-        if frames > len(poses):
-            raise DataError(f"{trajectory}: has {len(poses)} poses, {frames} frames asked for")
-        poses = poses[:frames]
+    if not 0 <= start < len(poses):
+        raise DataError(f"{trajectory}: has {len(poses)} poses, --start {start} is outside")
+    stop = len(poses) if frames is None else start + frames
+    if stop > len(poses):
+        raise DataError(
+            f"{trajectory}: has {len(poses)} poses, {frames} frames from {start} asked for"
+        )
+    poses = poses[start:stop]
+    if start:
+        poses = np.linalg.inv(poses[0]) @ poses
     return trajectory_drive(poses, rig.rate_hz)
 
 
@@ -66,10 +81,12 @@ def synthesize(
     seed: int = 0,
     trajectory: str | Path | None = None,
     sensor: SensorModel | None = None,
+    start: int = 0,
 ) -> Path:
     """Render a drive into the KITTI odometry layout under ``out``; return the sequence folder.
 
-    ``frames`` defaults to the whole ``trajectory``, or 200 frames of a random drive.
+    ``frames`` defaults to the rest of ``trajectory`` from pose ``start``, or 200 frames of a
+    random drive.
     """
     out = Path(out)
     sensor = sensor or SensorModel()
@@ -79,7 +96,7 @@ def synthesize(
     if frames is not None and frames < 1:
         raise DataError(f"--frames must be at least 1, got {frames}")
     rig = kitti_rig(*size)
-    drive = make_drive(frames, seed, rig, Path(trajectory) if trajectory else None)
+    drive = make_drive(frames, seed, rig, Path(trajectory) if trajectory else None, start)
     world = SynthWorld.build(drive.path, seed, rig.camera_height)
     gains = sensor.exposures(drive.times, seed)
     for name in ("image_2", "image_3", "depth_2"):
@@ -125,6 +142,12 @@ def _parser() -> argparse.ArgumentParser:
         "--trajectory", type=Path, default=None, help="KITTI poses file to drive along"
     )
     parser.add_argument(
+        "--start",
+        type=int,
+        default=0,
+        help="first pose of --trajectory to drive from (rebased to the origin; default 0)",
+    )
+    parser.add_argument(
         "--clean", action="store_true", help="no sensor noise and no exposure drift"
     )
     return parser
@@ -143,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
             args.seed,
             args.trajectory,
             sensor,
+            args.start,
         )
     except (DataError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
