@@ -63,7 +63,7 @@ validation:
   every_iterations: null # also validate every this many iterations
   max_frames: null       # frames per held-out drive (null: all)
   snippet_length: 5      # snippet ATE over 5 frames (SfMLearner's protocol)
-  best_metric: t_rel     # best.pt keeps the lowest; train_loss when no drive gives it
+  best_metric: network/t_rel  # best.pt keeps the lowest; train_loss when no drive gives it
   odometer:              # OdometerConfig of the scored inference path (default: the node's)
     stereo_depth: false  # score the trained network's own depth, not the stereo matcher's
 

@@ -1,7 +1,8 @@
 # sganvo-train: the recipe of the shipped model (sganvo_ros/models/sganvo_lite.pt), the
-# `lite` network trained on CPU in about an hour on synthetic drives. It departs from the
-# paper's set-up (config/train.yaml) only where a short CPU run needs it; each departure is
-# commented and docs/training.md gives the trials behind it.
+# `lite` network trained on two CPU cores on the synthetic drives of
+# config/shipped_drives.yaml. It departs from the paper's set-up (config/train.yaml) only
+# where a few CPU hours need it; each departure is commented, and docs/training.md gives
+# the trials behind it.
 #   scripts/train_shipped_model.sh renders the drives and runs this config.
 
 model:
@@ -9,14 +10,15 @@ model:
   overrides: {}
 
 data:
-  bags: []               # set by scripts/train_shipped_model.sh (--bags)
+  bags: []               # set by scripts/train_shipped_model.sh (--bags): 40 drives, 15,751 windows
   val_bags: []
-  val_kitti: []          # --val-kitti: a synthetic drive (poses and depth) of an unused seed
+  val_kitti: []          # --val-kitti: the validation drive along KITTI 09 (seed 109)
   batch_size: 4
   stride: 1
   shuffle_buffer: 256
   tolerance_s: 0.01
   max_gap_s: 0.5
+  previous_frame: true   # the first step sees a real previous image, as the odometer does
   topics:
     left_image: /kitti/camera_color_left/image_rect
     right_image: /kitti/camera_color_right/image_rect
@@ -34,15 +36,15 @@ data:
     swap_probability: 0.5
 
 optim:
-  lr: 5.0e-4             # five times the paper's: an hour of CPU, not 30 epochs of GPU
-  critic_lr: 5.0e-4
+  lr: 2.0e-4             # twice the paper's; 5e-4 kills the pose network (docs/training.md)
+  critic_lr: 2.0e-4
   betas: [0.9, 0.999]
-  lr_decay_factor: 0.5   # the paper's step schedule, over this run's total
-  lr_decay_fraction: 0.2
+  lr_decay_factor: 0.5   # the paper's step schedule, halved every 500 iterations here
+  lr_decay_fraction: 0.4
   epochs: 30
-  max_iterations: 1400   # about an hour on two CPU cores (2.4 s per iteration)
+  max_iterations: 1250   # 5,000 windows, a third of an epoch: about two hours on two cores
   critic_steps: 1        # one critic update per window: with alpha = 1e-4 more buys nothing
-  grad_clip_norm: 10.0   # a guard for the early iterations at the higher lr
+  grad_clip_norm: 10.0   # a guard for the early iterations
   max_nonfinite_steps: 10
 
 losses:                  # the paper's terms plus the model package's "lite" extras
@@ -56,18 +58,23 @@ losses:                  # the paper's terms plus the model package's "lite" ext
   ssim_weight: 0.85      # SSIM in the photometric errors (Monodepth)
   smoothness_weight: 1.0e-3  # edge-aware disparity smoothness (Monodepth2)
   mask_invalid: true     # out-of-image warps do not count
+  upsample_scales: false
+  detach_layer_targets: true  # A^l cannot chase A_hat^l to zero (docs/model.md)
+  depth_distillation_weight: 0.5  # self-distillation: the stereo matcher's disparities
+  pose_distillation_weight: 0.1   # and the refined motions (sganvo_ros/train/teacher.py)
+  rotation_weight: 100.0  # the paper's increased weight of rotational data
 
 validation:
-  every_epochs: 1
-  every_iterations: 200
-  max_frames: null
+  every_epochs: 100      # an epoch is longer than the run: validate by iterations
+  every_iterations: 100
+  max_frames: 200        # 200 frames (about 190 m) of the validation drive
   snippet_length: 5
-  best_metric: t_rel
-  odometer:              # OdometerConfig of the scored inference path (default: the node's)
+  best_metric: network/t_rel  # the network alone picks best.pt, not the refinement
+  odometer:              # OdometerConfig of the scored odometer (default: the node's)
     stereo_depth: false  # score the trained network's own depth, not the stereo matcher's
 
 checkpoint:
-  interval: 100          # about four minutes of CPU time
+  interval: 100          # about six minutes of CPU time
 
 logging:
   progress_bar: true
@@ -81,3 +88,4 @@ device: auto
 cpu_threads: null
 amp: false
 out: runs/sganvo_lite
+init: null

@@ -53,6 +53,19 @@ class LossWeights:
     photometric and consistency terms;
     ``upsample_scales`` judges every disparity scale at the input size (Monodepth2) instead of
     at its own size against downsampled images (Monodepth, the paper's reference; 3x cheaper).
+
+    ``detach_layer_targets`` (on in both presets) keeps ``L_g^N``'s higher-layer terms from
+    moving their own targets: ``A^l`` is a trainable function of the errors below, and
+    ``|A^l - A_hat^l|`` has the trivial minimum ``A^l = A_hat^l = 0``, which collapsed the
+    stack (``docs/model.md``). The recurrent ``E^l`` still carries gradient into the A-units.
+
+    Self-distillation (beyond the paper; :mod:`sganvo_ros.train.teacher` makes the targets):
+    ``depth_distillation_weight`` weighs ``|log d - log d_stereo|`` over the pixels stereo
+    block matching measured, every scale up-sampled to the input size;
+    ``pose_distillation_weight`` weighs ``|t - t*|_1 + rotation_weight |r - r*|_1`` against the
+    refined motions. ``rotation_weight`` is the paper's "increased weight of rotational
+    data": a frame's rotation in radians is about a hundred times smaller than its
+    translation in metres.
     """
 
     alpha: float = 1e-4
@@ -66,6 +79,10 @@ class LossWeights:
     smoothness_weight: float = 0.0
     mask_invalid: bool = False
     upsample_scales: bool = False
+    detach_layer_targets: bool = True
+    depth_distillation_weight: float = 0.0
+    pose_distillation_weight: float = 0.0
+    rotation_weight: float = 1.0
 
     def __post_init__(self) -> None:
         for field in fields(self):
@@ -83,7 +100,17 @@ class LossWeights:
                 object.__setattr__(self, field.name, tuple(float(v) for v in value))
         if not 0.0 <= self.ssim_weight <= 1.0:
             raise ValueError(f"loss ssim_weight must be in [0, 1], got {self.ssim_weight}")
-        for name in ("alpha", "beta", "gamma", "lambda_d", "stereo_weight", "smoothness_weight"):
+        for name in (
+            "alpha",
+            "beta",
+            "gamma",
+            "lambda_d",
+            "stereo_weight",
+            "smoothness_weight",
+            "depth_distillation_weight",
+            "pose_distillation_weight",
+            "rotation_weight",
+        ):
             if getattr(self, name) < 0:
                 raise ValueError(f"loss weight {name} must be >= 0, got {getattr(self, name)}")
 
@@ -327,6 +354,39 @@ def _stereo_terms(
     return photometric / len(scales), consistency / len(scales)
 
 
+@dataclass
+class DistillationTargets:
+    """Self-distillation targets of a batch of windows of ``N`` steps (no gradient)."""
+
+    disparity: torch.Tensor  # [B, N, 1, H, W] measured disparity, fraction of the width
+    disparity_mask: torch.Tensor  # [B, N, 1, H, W] 1 where block matching measured it
+    pose_vec: torch.Tensor  # [B, N, 6] refined motion of each step, T_prev_cur
+    pose_mask: torch.Tensor  # [B, N] 1 where the refinement lowered the photometric error
+
+
+def distillation_terms(
+    outputs: Sequence[StepOutput], targets: DistillationTargets, weights: LossWeights
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Return the depth and pose distillation terms (:class:`LossWeights`), summed over time."""
+    height, width = targets.disparity.shape[-2:]
+    depth_term = targets.disparity.new_zeros(())
+    pose_term = depth_term.clone()
+    axis_weights = torch.tensor(
+        [1.0, 1.0, 1.0] + [weights.rotation_weight] * 3, device=targets.pose_vec.device
+    )
+    for t, out in enumerate(outputs):
+        target = targets.disparity[:, t].clamp_min(1e-6).log()
+        mask = targets.disparity_mask[:, t]
+        for disparity in out.disparities:
+            disparity = _resized(disparity, (height, width), "bilinear")
+            error = (disparity.log() - target).abs()
+            depth_term = depth_term + _masked_mean(error, mask) / len(out.disparities)
+        pose_error = ((out.pose_vec - targets.pose_vec[:, t]).abs() * axis_weights).sum(dim=1)
+        kept = targets.pose_mask[:, t]
+        pose_term = pose_term + (pose_error * kept).sum() / kept.sum().clamp_min(1.0)
+    return depth_term, pose_term
+
+
 def generator_loss(
     outputs: Sequence[StepOutput],
     left_seq: torch.Tensor,
@@ -335,11 +395,13 @@ def generator_loss(
     baseline: torch.Tensor,
     critics: Sequence[nn.Module],
     weights: LossWeights,
+    distillation: DistillationTargets | None = None,
 ) -> dict[str, torch.Tensor]:
-    """Return ``alpha L_g^D + beta L_g^N + gamma L_g^d`` (eq. 7) and every term.
+    """Return ``alpha L_g^D + beta L_g^N + gamma L_g^d`` (eq. 7), the extras, and every term.
 
     Keys: ``total``; ``adversarial`` (``L_g^D``), ``error`` (``L_g^N``), ``consistency``
-    (``L_g^d``), ``smoothness``; and, as parts of ``error`` for logging, ``temporal`` and
+    (``L_g^d``), ``smoothness``, ``depth_distillation``, ``pose_distillation`` (zero without
+    ``distillation`` targets); and, as parts of ``error`` for logging, ``temporal`` and
     ``stereo`` (the bottom layer's two photometric errors, summed over time).
     Without ``right_seq`` the stereo, consistency and smoothness-of-right terms are zero.
     The critics only score here: no gradient reaches their parameters.
@@ -375,7 +437,11 @@ def generator_loss(
             consistency = consistency + lr
         layer_sum = layer_weights[0] * bottom
         for layer in range(1, num_layers + 1):
-            layer_sum = layer_sum + layer_weights[layer] * out.errors[layer].mean()
+            if weights.detach_layer_targets:
+                layer_error = error_unit(out.targets[layer].detach(), out.predictions[layer])
+            else:
+                layer_error = out.errors[layer]
+            layer_sum = layer_sum + layer_weights[layer] * layer_error.mean()
         error = error + time_weights[t] * layer_sum
         if weights.smoothness_weight > 0:
             views = [(out.disparities, left)]
@@ -385,11 +451,17 @@ def generator_loss(
                 for scale, disparity in enumerate(disparities):
                     smooth = smooth + smoothness(disparity, image) / 2**scale / len(views)
 
+    depth_distillation, pose_distillation = zero, zero
+    if distillation is not None:
+        depth_distillation, pose_distillation = distillation_terms(outputs, distillation, weights)
+
     total = (
         weights.alpha * adversarial
         + weights.beta * error
         + weights.gamma * consistency
         + weights.smoothness_weight * smooth
+        + weights.depth_distillation_weight * depth_distillation
+        + weights.pose_distillation_weight * pose_distillation
     )
     return {
         "total": total,
@@ -397,6 +469,8 @@ def generator_loss(
         "error": error,
         "consistency": consistency,
         "smoothness": smooth,
+        "depth_distillation": depth_distillation,
+        "pose_distillation": pose_distillation,
         "temporal": temporal_total,
         "stereo": stereo_total,
     }

@@ -9,8 +9,10 @@ from model_testkit import BASELINE, FX, PLANE_DEPTH, intrinsics, plane_window, t
 from torch import nn
 
 from sganvo_ros.losses import (
+    DistillationTargets,
     LossWeights,
     critic_loss,
+    distillation_terms,
     generator_loss,
     gradient_penalty,
     photometric_error,
@@ -228,3 +230,48 @@ def test_loss_weights_dict_round_trip_and_checks() -> None:
         LossWeights(ssim_weight=1.5)
     with pytest.raises(ValueError, match="loss mask_invalid must be true or false"):
         LossWeights.from_dict({"mask_invalid": "yes"})
+
+
+def test_layer_targets_are_detached_from_their_own_term() -> None:
+    """``|A^l - A_hat^l|`` must not move ``A^l``: that minimum is the collapsed stack."""
+    model = SGANVO(tiny_config(num_layers=2, window=1))
+    left, right = plane_window(1)
+    k, b = intrinsics(), torch.tensor([BASELINE])
+    critics = [ConstantCritic(0.0) for _ in range(3)]
+    grads = {}
+    for detach in (True, False):
+        model.zero_grad()
+        outputs, _ = model.forward_window(left, k, b, right)
+        weights = LossWeights(alpha=0.0, detach_layer_targets=detach)
+        generator_loss(outputs, left, right, k, b, critics, weights)["total"].backward()
+        grads[detach] = [p.grad for p in model.a_units.parameters()]
+    # One step: the A-units reach nothing else, so a detached target gets no gradient.
+    assert all(g is None or not g.any() for g in grads[True])
+    assert any(g is not None and g.abs().sum() > 0 for g in grads[False])
+
+
+def _targets_from(outputs, shift: torch.Tensor) -> DistillationTargets:
+    disparity = torch.stack([o.disparities[0].detach() for o in outputs], dim=1)
+    pose = torch.stack([o.pose_vec.detach() for o in outputs], dim=1) + shift
+    return DistillationTargets(
+        disparity=disparity,
+        disparity_mask=torch.ones_like(disparity),
+        pose_vec=pose,
+        pose_mask=torch.ones(pose.shape[:2]),
+    )
+
+
+def test_distillation_is_zero_at_its_targets_and_weighs_rotation() -> None:
+    _, outputs, _, _ = _model_outputs(window=2)
+    weights = LossWeights(rotation_weight=100.0)
+    depth, pose = distillation_terms(outputs, _targets_from(outputs, torch.zeros(6)), weights)
+    assert pose.item() == 0.0
+    # Only the finest scale equals the target; the coarser ones differ a little.
+    assert 0.0 <= depth.item() < 0.05
+    shift = torch.tensor([0.1, 0.0, 0.0, 0.0, 0.001, 0.0])
+    _, pose = distillation_terms(outputs, _targets_from(outputs, shift), weights)
+    assert pose.item() == pytest.approx(2 * (0.1 + 100 * 0.001), rel=1e-4)  # two steps
+    masked = _targets_from(outputs, shift)
+    masked.pose_mask[:, 0] = 0.0
+    _, pose = distillation_terms(outputs, masked, weights)
+    assert pose.item() == pytest.approx(0.1 + 100 * 0.001, rel=1e-4)

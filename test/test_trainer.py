@@ -26,7 +26,8 @@ from sganvo_ros.train.logging_sinks import read_scalars
 from sganvo_ros.train.train_data import TrainingWindows
 from sganvo_ros.train.trainer import NonFiniteLossError, Trainer
 
-# 14 windows of 3 frames in the training bag: 3 batches of 4 per epoch.
+# 13 windows of 4 frames (the network's 3 and the one before) in the training bag: 3
+# batches of 4 per epoch.
 BATCH = {"batch_size": 4}
 
 
@@ -58,13 +59,17 @@ def test_resume_repeats_the_uninterrupted_run_exactly(drives, tmp_path):
     split = _config(drives, tmp_path / "split", data=kitti, optim={"epochs": 2})
     first = Trainer(split).run(stop_at_iteration=4)  # stops inside the second epoch
     assert (first.status, first.iteration, first.epoch) == ("stopped", 4, 1)
+    again = Trainer(split, resume=True).run(stop_at_iteration=4)  # already there
+    assert (again.status, again.iteration) == ("stopped", 4)
     second = Trainer(split, resume=True).run()
     assert (second.status, second.iteration) == ("finished", 6)
 
     expected, got = _train_series(tmp_path / "whole"), _train_series(tmp_path / "split")
     assert [step for step, _ in got["train/g_total"]] == [1, 2, 3, 4, 5, 6]
     assert got == expected
-    assert {"val/ate", "val/snippet_ate", "val/abs_rel", "val/delta_1.25"} <= set(got)
+    for path in ("network", "odometer"):
+        names = ("ate", "snippet_ate", "abs_rel", "delta_1.25")
+        assert {f"val/{path}/{name}" for name in names} <= set(got)
     end_whole = load_checkpoint(tmp_path / "whole" / "last.pt")
     end_split = load_checkpoint(tmp_path / "split" / "last.pt")
     for name, tensor in end_whole.model_state.items():
@@ -82,7 +87,7 @@ def test_resume_repeats_the_uninterrupted_run_exactly(drives, tmp_path):
     assert {"images/input", "images/reconstruction", "images/error", "images/depth"} <= set(
         tags["images"]
     )
-    assert "train/g_total" in tags["scalars"] and "val/ate" in tags["scalars"]
+    assert "train/g_total" in tags["scalars"] and "val/network/ate" in tags["scalars"]
 
     narrower = tiny_config(drives, tmp_path / "split", data=BATCH)
     narrower["model"]["overrides"]["width"] = 64
@@ -213,16 +218,88 @@ def test_bags_without_stereo_topics_give_the_datasets_error(drives, tmp_path, ca
 
 
 def test_epochs_interleave_the_bags_repeatably(drives, tmp_path):
-    bags = [str(drives["train_bag"]), str(drives["val_bag"])]  # 14 and 10 windows
+    # 16 and 12 frames: 13 and 9 windows of 4 (the network's 3 and the previous frame)
+    bags = [str(drives["train_bag"]), str(drives["val_bag"])]
     config = _config(drives, tmp_path / "run", data={"bags": bags, "batch_size": 2})
     windows = TrainingWindows(config, config.model.build(), init_distributed("cpu"))
-    assert windows.windows_per_bag == [14, 10] and windows.batches_per_epoch == 12
+    assert windows.windows_per_bag == [13, 9] and windows.batches_per_epoch == 11
     order = windows._bag_order(0)
-    assert sorted(order.tolist()) == [0] * 14 + [1] * 10
-    assert set(order[:12].tolist()) == {0, 1}  # both drives early in the epoch
+    assert sorted(order.tolist()) == [0] * 13 + [1] * 9
+    assert set(order[:11].tolist()) == {0, 1}  # both drives early in the epoch
     assert not np.array_equal(order, windows._bag_order(1))
     first = list(windows.epoch(0))
     again = list(windows.epoch(0))
-    assert len(first) == 12
+    assert len(first) == 11 and first[0]["left"].shape[1] == 4
     for a, b in zip(first, again, strict=True):
         assert torch.equal(a["left"], b["left"]) and torch.equal(a["index"], b["index"])
+
+
+def test_init_fine_tunes_from_weights_and_refuses_another_network(drives, tmp_path, capsys):
+    source = _config(drives, tmp_path / "source", data={"val_bags": []}, optim={"epochs": 1})
+    Trainer(source).run()
+    exported = export_model(tmp_path / "source" / "last.pt", tmp_path / "model.pt")
+    weights = load_checkpoint(exported).model_state
+    tuned = _config(drives, tmp_path / "tuned", data={"val_bags": []}, init=str(exported))
+    trainer = Trainer(tuned)
+    assert trainer.iteration == 0
+    for name, tensor in trainer.model.state_dict().items():
+        assert torch.equal(tensor, weights[name]), name
+
+    wider = tiny_config(drives, tmp_path / "wider", data=BATCH, init=str(exported))
+    wider["model"]["overrides"]["r0_channels"] = 6
+    with pytest.raises(ResumeError, match="--init .*differs .* in r0_channels"):
+        Trainer(TrainConfig.from_dict(wider))
+    config_path = write_config(tmp_path / "wider.yaml", wider)
+    capsys.readouterr()
+    assert main(["--config", str(config_path)]) == 2
+    assert capsys.readouterr().err.startswith("error: --init")
+
+
+def test_windows_start_from_a_real_previous_frame(drives, tmp_path, monkeypatch):
+    """The first step meets a real previous image on zeroed states, as after a reset."""
+    seen = {}
+    real = trainer_module.generator_loss
+
+    def spy(outputs, left, *args, **kwargs):
+        seen["first_pose"] = outputs[0].pose_vec.detach()
+        seen["steps"] = len(outputs)
+        return real(outputs, left, *args, **kwargs)
+
+    monkeypatch.setattr(trainer_module, "generator_loss", spy)
+    trainer = Trainer(_config(drives, tmp_path / "run", data={"val_bags": []}))
+    trainer.train_iteration(next(trainer.windows.epoch(0)))
+    assert seen["steps"] == 3 and bool(seen["first_pose"].abs().sum() > 0)
+
+    paper = Trainer(
+        _config(drives, tmp_path / "paper", data={"val_bags": [], "previous_frame": False})
+    )
+    paper.train_iteration(next(paper.windows.epoch(0)))
+    assert seen["steps"] == 3 and not seen["first_pose"].any()
+
+
+def test_self_distillation_logs_the_teachers_targets(drives, tmp_path):
+    losses = {"depth_distillation_weight": 0.2, "pose_distillation_weight": 0.1}
+    trainer = Trainer(_config(drives, tmp_path / "run", data={"val_bags": []}, losses=losses))
+    scalars = trainer.train_iteration(next(trainer.windows.epoch(0)))
+    assert scalars["train/g_depth_distillation"] > 0 and scalars["train/g_pose_distillation"] > 0
+    assert 0 < scalars["train/teacher_measured"] <= 1 and 0 <= scalars["train/teacher_kept"] <= 1
+
+
+def test_a_fresh_run_never_overwrites_another(drives, tmp_path, capsys):
+    out = tmp_path / "run"
+    config = _config(drives, out, data={"val_bags": []}, optim={"epochs": 1})
+    Trainer(config).run()
+    before = (out / "last.pt").read_bytes()
+    with pytest.raises(ResumeError, match="already holds a run .*--resume.*--overwrite"):
+        Trainer(config)
+    config_path = write_config(tmp_path / "c.yaml", config.to_dict())
+    capsys.readouterr()
+    assert main(["--config", str(config_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "--resume" in err and err.count("\n") == 1
+    assert (out / "last.pt").read_bytes() == before
+    assert main(["--config", str(config_path), "--resume", "--overwrite"]) == 2
+
+    Trainer(config, overwrite=True).run()
+    steps = [s for s, _ in read_scalars(out / "scalars.csv")["train/g_total"]]
+    assert steps == sorted(set(steps))  # one run's log, not two appended

@@ -10,6 +10,7 @@ and every rank's random-generator states (see :mod:`sganvo_ros.train.rng`).
 from __future__ import annotations
 
 import logging
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +48,19 @@ class RunCheckpoints:
         LOGGER.debug("wrote %s at iteration %d", path, training.get("iteration", -1))
         return path
 
+    def previous_run(self) -> list[Path]:
+        """Return what a run already left in the folder: checkpoints, logs, saved config."""
+        names = (LAST, BEST, "scalars.csv", "train_config.yaml", "tensorboard")
+        return [self.out_dir / name for name in names if (self.out_dir / name).exists()]
+
+    def clear_previous_run(self) -> None:
+        """Delete :meth:`previous_run` (``--overwrite``): two runs never share one log."""
+        for path in self.previous_run():
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+
     def load_for_resume(self, model_config: SGANVOConfig) -> Checkpoint:
         """Return ``last.pt``, checking it was written for the same network."""
         if not self.last_path.exists():
@@ -54,17 +68,35 @@ class RunCheckpoints:
         checkpoint = load_checkpoint(self.last_path)
         if not checkpoint.training or "iteration" not in checkpoint.training:
             raise ResumeError(f"{self.last_path}: holds no training state (an exported model?)")
-        if checkpoint.config.to_dict() != model_config.to_dict():
-            changed = sorted(
-                key
-                for key, value in model_config.to_dict().items()
-                if checkpoint.config.to_dict().get(key) != value
-            )
+        changed = changed_fields(checkpoint.config, model_config)
+        if changed:
             raise ResumeError(
                 f"{self.last_path}: written for a different network (changed: "
                 f"{', '.join(changed)}); resume with the run's own config"
             )
         return checkpoint
+
+
+def changed_fields(saved: SGANVOConfig, wanted: SGANVOConfig) -> list[str]:
+    """Names of the network fields where two configurations differ."""
+    saved_fields = saved.to_dict()
+    return sorted(k for k, v in wanted.to_dict().items() if saved_fields.get(k) != v)
+
+
+def load_initial_weights(path: str | Path, model_config: SGANVOConfig) -> Checkpoint:
+    """Return the checkpoint ``--init`` starts from, refused unless it is this network.
+
+    Any checkpoint will do (an exported model such as the shipped one, or a run's
+    ``best.pt``/``last.pt``); only its weights are used, and the critics' where it has them.
+    """
+    checkpoint = load_checkpoint(path)
+    changed = changed_fields(checkpoint.config, model_config)
+    if changed:
+        raise ResumeError(
+            f"--init {path}: its network differs from the config's in {', '.join(changed)}; "
+            "set model.preset and model.overrides to match it"
+        )
+    return checkpoint
 
 
 def export_model(source: str | Path, target: str | Path) -> Path:

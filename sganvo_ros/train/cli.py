@@ -45,6 +45,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", help="run folder for checkpoints and logs (e.g. runs/NAME)")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    parser.add_argument(
+        "--overwrite", action="store_true", help="delete the run already in OUT and start over"
+    )
+    parser.add_argument(
+        "--init",
+        metavar="CHECKPOINT",
+        help="fine-tune: start from these weights (e.g. the shipped model), fresh optimisers",
+    )
     parser.add_argument("--device", help="auto, cpu, cuda or cuda:K")
     parser.add_argument("--epochs", type=int, help="optim.epochs")
     parser.add_argument("--max-iterations", type=int, help="optim.max_iterations")
@@ -92,7 +100,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             data[section][key] = value
     if args.val_kitti is not None:
         data["data"]["val_kitti"] = [dataclasses.asdict(_kitti_folder(s)) for s in args.val_kitti]
-    for key in ("out", "device", "seed"):
+    for key in ("out", "device", "seed", "init"):
         if getattr(args, key) is not None:
             data[key] = getattr(args, key)
     return TrainConfig.from_dict(data)
@@ -111,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
             print(yaml.safe_dump(config.to_dict(), sort_keys=False), end="")
             return 0
         context = init_distributed(config.device)
-        trainer = Trainer(config, resume=args.resume, context=context)
+        trainer = Trainer(config, resume=args.resume, overwrite=args.overwrite, context=context)
         with logging_redirect_tqdm():
             result = trainer.run(
                 stop_at_iteration=args.stop_at,

@@ -65,6 +65,10 @@ class DataSection:
     """Where the windows come from and how they are cut, shuffled, augmented and batched.
 
     The window length and the image size are the network's (``model``), never set here.
+    With ``previous_frame`` each window carries the frame before it as well: the first step
+    of the window then estimates its motion from that real previous image on zeroed states,
+    which is what the odometer meets after every reset (``docs/training.md``). Without it
+    the first frame is its own previous frame and its motion is the identity (the paper).
     With ``shuffle_buffer > 0`` every epoch interleaves the bags at random and mixes
     ``shuffle_buffer`` windows (shared out over the bags) in memory, all drawn from
     ``(seed, epoch)``: random yet repeatable, which exact resume relies on. 0 keeps bag order.
@@ -78,13 +82,19 @@ class DataSection:
     shuffle_buffer: int = 256
     tolerance_s: float = DEFAULT_TOLERANCE_S
     max_gap_s: float = 0.5
+    previous_frame: bool = True
     topics: StereoTopics = field(default_factory=StereoTopics)
     augment: AugmentConfig = field(default_factory=_paper_augmentations)
+
+    @property
+    def lead_frames(self) -> int:
+        """Frames a window carries before its first step: 1 with ``previous_frame``."""
+        return 1 if self.previous_frame else 0
 
     def window_config(self, model: SGANVOConfig) -> WindowConfig:
         """Return the dataset's settings for ``model``'s window length and image size."""
         return WindowConfig(
-            window=model.window,
+            window=model.window + self.lead_frames,
             stride=self.stride,
             width=model.width,
             height=model.height,
@@ -118,8 +128,12 @@ class OptimSection:
     max_nonfinite_steps: int = 10
 
 
-LOWER_IS_BETTER = (
+# Validation's metrics, lower is better; each is scored for both inference paths, as
+# ``network/NAME`` (the network alone, the paper's method) and ``odometer/NAME``. Validation
+# also logs ``PATH/yaw_corr`` (higher is better, sganvo_ros.evaluate.motion).
+PATH_METRICS = (
     "t_rel",
+    "speed_err",
     "r_rel",
     "ate",
     "snippet_ate",
@@ -128,6 +142,9 @@ LOWER_IS_BETTER = (
     "abs_rel",
     "sq_rel",
     "rmse",
+)
+LOWER_IS_BETTER = (
+    *(f"{path}/{name}" for path in ("network", "odometer") for name in PATH_METRICS),
     "train_loss",
 )
 
@@ -136,21 +153,21 @@ LOWER_IS_BETTER = (
 class ValidationSection:
     """How often validation runs, how much of each held-out drive it uses, what "best" means.
 
-    ``odometer`` configures the inference path being scored: the node's, but with
-    ``stereo_depth`` off by default, so the trained network's own depth is what is scored
-    and what picks ``best.pt`` (``refine_iterations: 0`` also drops the photometric
-    refinement of the motion: the raw network). A YAML ``odometer`` mapping is a whole
-    ``OdometerConfig``: keys it leaves out take the node's values, ``stereo_depth`` included.
-    ``best_metric`` is one of :data:`LOWER_IS_BETTER`; without held-out drives (or when the
-    drives are too short for it, as ``t_rel`` needs 100 m) the epoch's mean training loss
-    decides.
+    Every pass scores two paths: the network alone (``network/...``: its own motion and
+    depth, the paper's method) and the odometer (``odometer/...``) that ``odometer``
+    configures: the node's, but with ``stereo_depth`` off by default, so its depth is the
+    network's too. A YAML ``odometer`` mapping is a whole ``OdometerConfig``: keys it leaves
+    out take the node's values, ``stereo_depth`` included. ``best_metric`` is one of
+    :data:`LOWER_IS_BETTER`, the network alone's ``t_rel`` by default, so a refinement that
+    hides a failing network cannot pick ``best.pt``; without held-out drives (or when they
+    are too short for it, as ``t_rel`` needs 100 m) the epoch's mean training loss decides.
     """
 
     every_epochs: int = 1
     every_iterations: int | None = None
     max_frames: int | None = None
     snippet_length: int = 5
-    best_metric: str = "t_rel"
+    best_metric: str = "network/t_rel"
     odometer: OdometerConfig = field(default_factory=lambda: OdometerConfig(stereo_depth=False))
 
 
@@ -188,6 +205,7 @@ class TrainConfig:
     cpu_threads: int | None = None
     amp: bool = False
     out: str = "runs/sganvo"
+    init: str | None = None  # fine-tune from this checkpoint's weights (same network)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -216,7 +234,10 @@ class TrainConfig:
             (self.logging.image_interval >= 1, "logging.image_interval"),
             (self.validation.every_epochs >= 1, "validation.every_epochs"),
             (self.validation.snippet_length >= 2, "validation.snippet_length"),
-            (self.validation.best_metric in LOWER_IS_BETTER, "validation.best_metric"),
+            (
+                self.validation.best_metric in LOWER_IS_BETTER,
+                f"validation.best_metric (one of {', '.join(LOWER_IS_BETTER)})",
+            ),
             (
                 self.validation.max_frames is None or self.validation.max_frames >= 2,
                 "validation.max_frames",

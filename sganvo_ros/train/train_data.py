@@ -74,13 +74,13 @@ class TrainingWindows:
         self.batches_per_epoch = fewest // self.batch_size
         if self.batches_per_epoch == 0:
             raise ValueError(
-                f"bags {', '.join(bags)} hold {fewest} windows of {model_config.window} frames "
+                f"bags {', '.join(bags)} hold {fewest} windows of {window_config.window} frames "
                 f"per process, fewer than data.batch_size {self.batch_size}"
             )
         LOGGER.info(
             "%d windows of %d frames per process (%s per bag), %d batches of %d per epoch",
             self.windows_per_epoch,
-            model_config.window,
+            window_config.window,
             ", ".join(str(n) for n in self.windows_per_bag),
             self.batches_per_epoch,
             self.batch_size,

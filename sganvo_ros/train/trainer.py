@@ -33,12 +33,14 @@ from torch.nn.parallel import DistributedDataParallel
 
 from sganvo_ros.losses import LossWeights, critic_loss, generator_loss
 from sganvo_ros.model import SGANVO, SGANVOCritics, StepOutput
-from sganvo_ros.train.checkpointing import RunCheckpoints
+from sganvo_ros.odometer import OdometerConfig
+from sganvo_ros.train.checkpointing import ResumeError, RunCheckpoints, load_initial_weights
 from sganvo_ros.train.config import TrainConfig, save_config
 from sganvo_ros.train.distributed import DistributedContext, init_distributed
 from sganvo_ros.train.logging_sinks import RunLog, depth_colormap
 from sganvo_ros.train.rng import capture_rng_state, restore_rng_state, seed_everything
 from sganvo_ros.train.stop_signals import StopSignals
+from sganvo_ros.train.teacher import OdometerTeacher
 from sganvo_ros.train.train_data import TrainingWindows
 from sganvo_ros.train.validation import Validator
 
@@ -110,12 +112,15 @@ class Trainer:
         config: TrainConfig,
         *,
         resume: bool = False,
+        overwrite: bool = False,
         context: DistributedContext | None = None,
     ) -> None:
         self.config = config
         self.context = context or init_distributed(config.device)
         self.device = self.context.device
         self.out_dir = Path(config.out)
+        self.checkpoints = RunCheckpoints(self.out_dir)
+        self._claim_out_dir(resume, overwrite)
         if config.cpu_threads is not None:
             torch.set_num_threads(config.cpu_threads)
         seed_everything(config.seed + self.context.rank)
@@ -148,7 +153,15 @@ class Trainer:
             self.generator = self.model
             self.critic_objective = _CriticObjective(self.critics, config.losses)
         self.validator = Validator(config, self.device)
-        self.checkpoints = RunCheckpoints(self.out_dir)
+        distilling = (
+            config.losses.depth_distillation_weight > 0
+            or config.losses.pose_distillation_weight > 0
+        )
+        self.teacher = (
+            OdometerTeacher(self.model_config, OdometerConfig().refinement())
+            if distilling
+            else None
+        )
         self.iteration = 0
         self.epoch = 0
         self.batch_in_epoch = 0
@@ -162,10 +175,30 @@ class Trainer:
         self._resumed_from: int | None = None
         if resume:
             self._load_resume_state()
+        elif config.init is not None:
+            self._load_initial_weights(config.init)
         if config.amp and self.device.type != "cuda":
             LOGGER.warning("amp: mixed precision runs on CUDA only; training in float32")
 
     # ------------------------------------------------------------------ resume
+
+    def _claim_out_dir(self, resume: bool, overwrite: bool) -> None:
+        """Refuse to start a fresh run over another one, unless told to (``--overwrite``)."""
+        if resume and overwrite:
+            raise ResumeError("--resume continues the run in the folder, --overwrite deletes it")
+        previous = [] if resume else self.checkpoints.previous_run()
+        self.context.barrier()  # every rank has looked before rank 0 deletes anything
+        if not previous:
+            return
+        if not overwrite:
+            raise ResumeError(
+                f"{self.out_dir} already holds a run ({previous[0].name}): continue it with "
+                "--resume, start over with --overwrite, or choose another --out"
+            )
+        if self.context.is_main:
+            LOGGER.warning("--overwrite: deleting the previous run in %s", self.out_dir)
+            self.checkpoints.clear_previous_run()
+        self.context.barrier()
 
     def _load_resume_state(self) -> None:
         checkpoint = self.checkpoints.load_for_resume(self.model_config)
@@ -201,8 +234,22 @@ class Trainer:
             self.batch_in_epoch,
         )
 
+    def _load_initial_weights(self, path: str) -> None:
+        """Fine-tune: start from ``path``'s weights with fresh optimisers and schedule."""
+        checkpoint = load_initial_weights(path, self.model_config)
+        self.model.load_state_dict(checkpoint.model_state)
+        if checkpoint.critic_state is not None:
+            self.critics.load_state_dict(checkpoint.critic_state)
+        LOGGER.info(
+            "starting from the weights of %s (%s)",
+            path,
+            "generators and critics" if checkpoint.critic_state is not None else "generators",
+        )
+
     def _training_state(self) -> dict[str, Any]:
-        rng = self.context.gather(capture_rng_state())
+        # Stopped after a resume but before its first batch: the checkpoint's states still
+        # wait to be restored, and they are the run's.
+        rng = self._pending_rng or self.context.gather(capture_rng_state())
         return {
             "iteration": self.iteration,
             "epoch": self.epoch,
@@ -248,14 +295,7 @@ class Trainer:
             module.parameters(), limit if limit is not None else math.inf
         )
 
-    def train_iteration(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
-        """Run one critic/generator alternation; return its scalars (``skipped`` = 0 or 1)."""
-        left = batch["left"].to(self.device)
-        right = batch["right"].to(self.device)
-        intrinsics = batch["intrinsics"].to(self.device)
-        baseline = batch["baseline"].to(self.device)
-        scalars: dict[str, float] = {}
-        skipped_by = ""
+    def _set_learning_rates(self) -> None:
         multiplier = self.lr_schedule(self.iteration)
         for optimizer, lr in (
             (self.optimizer_g, self.config.optim.lr),
@@ -263,8 +303,25 @@ class Trainer:
         ):
             for group in optimizer.param_groups:
                 group["lr"] = lr * multiplier
+
+    def train_iteration(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """Run one critic/generator alternation; return its scalars (``skipped`` = 0 or 1)."""
+        left = batch["left"].to(self.device)
+        right = batch["right"].to(self.device)
+        intrinsics = batch["intrinsics"].to(self.device)
+        baseline = batch["baseline"].to(self.device)
+        state, previous = None, None
+        if self.config.data.previous_frame:
+            # The lead frame is only the first step's previous image, as after a reset.
+            previous = left[:, 0]
+            state = self.model.initial_state(left.shape[0], device=self.device)
+            state.previous_image = previous
+            left, right = left[:, 1:], right[:, 1:]
+        scalars: dict[str, float] = {}
+        skipped_by = ""
+        self._set_learning_rates()
         with self._autocast():
-            outputs, _ = self.generator(left, intrinsics, baseline, right_seq=right)
+            outputs, _ = self.generator(left, intrinsics, baseline, right_seq=right, state=state)
         if self.config.optim.critic_steps > 0:
             fakes = detach_outputs(outputs)
             for _ in range(self.config.optim.critic_steps):
@@ -282,9 +339,23 @@ class Trainer:
                 self.optimizer_d.step()
             scalars.update({f"train/d_{k}": float(v.detach()) for k, v in d_losses.items()})
         if not skipped_by:
+            targets = None
+            if self.teacher is not None:
+                targets = self.teacher.targets(
+                    outputs, left, right, intrinsics, baseline, previous
+                )
+                scalars["train/teacher_kept"] = float(targets.pose_mask.mean())
+                scalars["train/teacher_measured"] = float(targets.disparity_mask.mean())
             with self._autocast():
                 g_losses = generator_loss(
-                    outputs, left, right, intrinsics, baseline, self.critics, self.config.losses
+                    outputs,
+                    left,
+                    right,
+                    intrinsics,
+                    baseline,
+                    self.critics,
+                    self.config.losses,
+                    targets,
                 )
             scalars.update({f"train/g_{k}": float(v.detach()) for k, v in g_losses.items()})
             if self.context.any_true(not _finite(g_losses["total"])):
@@ -407,6 +478,9 @@ class Trainer:
     ) -> tuple[str, Path | None]:
         windows_per_iteration = self.config.data.batch_size * self.context.world_size
         rate = 0.0
+        reason = self._stop_reason(signals, stop_at_iteration, start, time_limit_s)
+        if reason:  # resumed at --stop-at already: not one iteration more
+            return reason, best_path
         while self.iteration < self.total_iterations:
             tick = time.monotonic()
             for batch in self._epoch_batches():

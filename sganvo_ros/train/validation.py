@@ -2,7 +2,10 @@
 
 The odometer is the one inference path users get (the node and ``sganvo-eval`` step it), so
 validation scores exactly what a user would: the model run frame by frame over the whole drive
-with the paper's state resets, poses chained, depth at the network size. Trajectories are
+with the paper's state resets, poses chained, depth at the network size. Each pass scores two
+paths side by side (:data:`PATHS`): the network alone, the paper's method, which picks
+``best.pt`` by default, and the odometer around it, so a good composite can never hide a
+network that stopped following the motion. Trajectories are
 scored with the evaluation package (KITTI devkit ``t_rel``/``r_rel``, ATE, snippet ATE);
 where the source has ground-truth depth (a KITTI folder's ``depth_2``) the Eigen-protocol depth
 metrics are added. Results pool over all drives: segment errors and frames count, not drives.
@@ -23,6 +26,7 @@ from sganvo_ros.data.frame import StereoFrame
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.stereo_source import open_stereo_source
 from sganvo_ros.evaluate.depth import DepthEvalConfig, evaluate_depth_map
+from sganvo_ros.evaluate.motion import MotionAgreement, motion_agreement
 from sganvo_ros.evaluate.snippets import SnippetEvaluation, snippet_ate_matched
 from sganvo_ros.evaluate.trajectory import (
     OdometryEvalConfig,
@@ -39,14 +43,47 @@ from sganvo_ros.train.config import TrainConfig
 LOGGER = logging.getLogger(__name__)
 
 
+# The two inference paths validation scores, from one pass over each drive: the network
+# alone (the paper's method: its own motion chained, its own depth) and the odometer as
+# ``validation.odometer`` configures it (the network plus refinement, and fusion if on).
+PATHS = ("network", "odometer")
+
+
 @dataclass
 class DriveResult:
-    """What one held-out drive gave: its trajectory evaluation and per-image depth metrics."""
+    """What one held-out drive gave one path: its trajectory score and per-image depth metrics."""
 
     name: str
     trajectory: SequenceEvaluation | None = None
     snippets: SnippetEvaluation | None = None
+    motion: MotionAgreement | None = None
     depth: list[dict[str, float]] = field(default_factory=list)
+
+
+def _score_trajectory(
+    result: DriveResult,
+    gt_numbers: list[int],
+    gt_poses: list[np.ndarray],
+    numbers: list[int],
+    estimates: list[np.ndarray],
+    snippet_length: int,
+) -> None:
+    if len(gt_poses) < 2:
+        return
+    try:
+        matched = match_trajectories(
+            np.asarray(gt_numbers),
+            np.stack(gt_poses),
+            np.asarray(numbers),
+            np.stack(estimates),
+            name=result.name,
+        )
+        result.trajectory = evaluate_matched(matched, OdometryEvalConfig())
+        result.motion = motion_agreement(matched)
+        if len(matched.gt_index) >= snippet_length:
+            result.snippets = snippet_ate_matched(matched, snippet_length)
+    except TrajectoryError as err:
+        LOGGER.warning("validation drive %s: trajectory not scored (%s)", result.name, err)
 
 
 def run_drive(
@@ -57,47 +94,40 @@ def run_drive(
     depth_of: Callable[[int], np.ndarray | None] | None = None,
     snippet_length: int = 5,
     odometer_config: OdometerConfig | None = None,
-) -> DriveResult:
-    """Step the odometer over ``frames`` and score it against the frames' ground truth.
+) -> dict[str, DriveResult]:
+    """Step the odometer over ``frames``; score both :data:`PATHS` against the ground truth.
 
     ``depth_of(position)`` returns the ground-truth depth of the ``position``-th frame
     (or None); without it no depth metrics are computed.
     """
     odometer = Odometer(model, config=odometer_config, device=str(device))
-    numbers, estimates, gt_numbers, gt_poses, depth = [], [], [], [], []
+    numbers: list[int] = []
+    estimates: dict[str, list[np.ndarray]] = {path: [] for path in PATHS}
+    results = {path: DriveResult(name=name) for path in PATHS}
+    gt_numbers, gt_poses = [], []
     depth_config = DepthEvalConfig()
     for position, frame in enumerate(frames):
         estimate = odometer.step(
             frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
         )
         numbers.append(frame.index)
-        estimates.append(estimate.t_odom_cam)
+        estimates["network"].append(estimate.network_t_odom_cam)
+        estimates["odometer"].append(estimate.t_odom_cam)
         if frame.gt_pose is not None:
             gt_numbers.append(frame.index)
             gt_poses.append(frame.gt_pose)
         gt_depth = depth_of(position) if depth_of is not None else None
-        if gt_depth is not None:
-            scored = evaluate_depth_map(
-                gt_depth, estimate.depth, depth_config, f"{name}:{position}"
-            )
+        if gt_depth is None:
+            continue
+        for path, depth in (("network", estimate.network_depth), ("odometer", estimate.depth)):
+            scored = evaluate_depth_map(gt_depth, depth, depth_config, f"{name}:{position}")
             if scored is not None:
-                depth.append(scored.metrics)
-    result = DriveResult(name=name, depth=depth)
-    if len(gt_poses) >= 2:
-        try:
-            matched = match_trajectories(
-                np.asarray(gt_numbers),
-                np.stack(gt_poses),
-                np.asarray(numbers),
-                np.stack(estimates),
-                name=name,
-            )
-            result.trajectory = evaluate_matched(matched, OdometryEvalConfig())
-            if len(matched.gt_index) >= snippet_length:
-                result.snippets = snippet_ate_matched(matched, snippet_length)
-        except TrajectoryError as err:
-            LOGGER.warning("validation drive %s: trajectory not scored (%s)", name, err)
-    return result
+                results[path].depth.append(scored.metrics)
+    for path in PATHS:
+        _score_trajectory(
+            results[path], gt_numbers, gt_poses, numbers, estimates[path], snippet_length
+        )
+    return results
 
 
 def pool_results(results: list[DriveResult]) -> dict[str, float]:
@@ -115,6 +145,12 @@ def pool_results(results: list[DriveResult]) -> dict[str, float]:
         ):
             if pooled.get(key) is not None:
                 metrics[name] = float(pooled[key])
+    motions = [r.motion for r in results if r.motion is not None]
+    if motions:
+        agreement = MotionAgreement.pool(motions).to_dict()
+        for key, name in (("yaw_correlation", "yaw_corr"), ("speed_error_percent", "speed_err")):
+            if agreement[key] is not None:
+                metrics[name] = float(agreement[key])
     snippets = [r.snippets for r in results if r.snippets is not None]
     if snippets:
         pooled_snippets = SnippetEvaluation.pool(snippets).to_dict()
@@ -148,8 +184,8 @@ class Validator:
         self.device = device
 
     def evaluate(self, model: SGANVO) -> dict[str, float]:
-        """Return the pooled metrics over every held-out drive (empty without drives)."""
-        results = []
+        """Return ``PATH/metric`` pooled over every held-out drive (empty without drives)."""
+        results: list[dict[str, DriveResult]] = []
         with torch.inference_mode():
             for bag in self.bags:
                 source = open_stereo_source(bag, topics=self.topics, tolerance_s=self.tolerance_s)
@@ -173,4 +209,8 @@ class Validator:
                         self.odometer,
                     )
                 )
-        return pool_results(results)
+        metrics = {}
+        for path in PATHS:
+            pooled = pool_results([drive[path] for drive in results])
+            metrics.update({f"{path}/{name}": value for name, value in pooled.items()})
+        return metrics
