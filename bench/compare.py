@@ -1,5 +1,9 @@
 """SGANVO against a classical stereo VO peer on the same synthetic drives, in one run.
 
+Each SGANVO model is scored twice: as the node runs it (the odometer with its stereo depth
+fusion and motion refinement) and as the network alone (the paper's method: no refinement,
+no fusion), so a good composite cannot hide the network inside it.
+
 Drives: a random drive and drives along the real KITTI 09 and 10 trajectories from
 ``../shared`` (skipped when absent), rendered by ``sganvo-synth`` into a cache folder. Each
 method runs in its own child process (this script with ``--worker``), so its peak memory is
@@ -62,9 +66,12 @@ def _worker(method: str, drive: Path, checkpoint: str | None, out: Path) -> dict
             poses.append(vo.step(frame.left, frame.right))
             step_seconds.append(time.perf_counter() - start)
     else:
-        from sganvo_ros.odometer import Odometer
+        from sganvo_ros.odometer import Odometer, OdometerConfig
 
-        odometer = Odometer.from_checkpoint(checkpoint)
+        config = OdometerConfig(refine_iterations=0, stereo_depth=False)
+        odometer = Odometer.from_checkpoint(
+            checkpoint, config=config if method == "network" else None
+        )
         kitti = KittiSequence(drive, "00")
         with torch.inference_mode():
             for position, frame in enumerate(frames):
@@ -110,9 +117,14 @@ def _drives(work: Path, frames: int | None) -> list[tuple[str, Path]]:
 
 
 def _methods(args: argparse.Namespace) -> list[tuple[str, str, str | None]]:
-    methods = [("SGANVO lite (shipped)", "sganvo", str(args.checkpoint))]
+    """(label, method, checkpoint): ``sganvo`` is the node's odometer, ``network`` the net."""
+    methods = [
+        ("SGANVO lite (shipped)", "sganvo", str(args.checkpoint)),
+        ("SGANVO lite, network alone", "network", str(args.checkpoint)),
+    ]
     if args.paper_checkpoint.is_file():
         methods.append(("SGANVO paper", "sganvo", str(args.paper_checkpoint)))
+        methods.append(("SGANVO paper, network alone", "network", str(args.paper_checkpoint)))
     else:
         LOG.warning("%s absent: the paper preset is not compared", args.paper_checkpoint)
     methods.append(("classical stereo VO (OpenCV)", "peer", None))
