@@ -1,0 +1,46 @@
+"""The shipped network alone must follow the motion: per-frame turns and speed, not a constant.
+
+Runs ``sganvo_ros/models/sganvo_lite.pt`` through the odometer with the refinement and the
+stereo fusion off (the paper's method) over the first 150 frames of its model card's
+held-out drive (seed 110 along the real KITTI 10, which turns from the start, the drive of
+``bench/network_health.py``), and compares each frame's motion with the truth
+(``sganvo_ros.evaluate.motion``). The version 1 model, whose pose output was a constant,
+scored a yaw correlation of 0 and a forward-speed error of 37 % here; version 2 scores 0.92
+and 18 % (over the first 80 frames alone 0.89 and 31 %: the bars hold for a drive, not for
+every stretch of it). Skipped when ``../shared`` (the real trajectories) is absent.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.data.synth import synthesize
+from sganvo_ros.evaluate.motion import motion_agreement
+from sganvo_ros.evaluate.trajectory import match_trajectories
+from sganvo_ros.node import shipped_checkpoint
+from sganvo_ros.odometer import Odometer, OdometerConfig
+
+KITTI_10 = Path(__file__).resolve().parents[2] / "shared/data/kitti_odometry_gt_poses/10.txt"
+FRAMES = 150  # bench/network_health.py's drive
+MIN_YAW_CORRELATION = 0.9  # the bar of the issue that shipped it
+MAX_SPEED_ERROR_PERCENT = 20.0
+
+
+@pytest.mark.skipif(not KITTI_10.is_file(), reason="../shared is absent")
+def test_the_shipped_network_alone_follows_the_motion(tmp_path) -> None:
+    synthesize(tmp_path, "00", FRAMES, (416, 128), seed=110, trajectory=KITTI_10)
+    sequence = KittiSequence(tmp_path, "00")
+    network_alone = OdometerConfig(refine_iterations=0, stereo_depth=False)
+    odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=network_alone)
+    poses = [
+        odometer.step(f.left, None, f.intrinsics, f.stamp_ns, f.baseline).t_odom_cam
+        for f in sequence.frames()
+    ]
+    frames = np.arange(FRAMES)
+    matched = match_trajectories(frames, sequence.poses, frames, np.stack(poses))
+    motion = motion_agreement(matched).to_dict()
+    assert motion["yaw_correlation"] > MIN_YAW_CORRELATION, motion
+    assert motion["yaw_amplitude"] > 0.5, motion
+    assert motion["speed_error_percent"] < MAX_SPEED_ERROR_PERCENT, motion
