@@ -1,6 +1,7 @@
 # vo_node parameters: ros2 run sganvo_ros vo_node --ros-args --params-file config/vo_node.yaml
 # Every key below is a parameter with the default shown; delete a line to keep its default.
-# Parameters are read once at start-up (read-only afterwards).
+# Parameters are read once at start-up (read-only afterwards); a bad value stops the node with
+# one "error:" line naming it, and an unknown (misspelt) key is warned about and ignored.
 /**:
   ros__parameters:
     # --- model ---------------------------------------------------------------------------
@@ -18,8 +19,9 @@
     qos_reliability: "best_effort"  # input QoS: best_effort (sensor data, default) or reliable
     qos_depth: 5              # input QoS history depth
     # Without CameraInfo the node parks the newest pair and waits, unless these are set:
-    fallback_intrinsics: [0.0, 0.0, 0.0, 0.0]  # fx, fy, cx, cy at the image size; zeros = wait
-    fallback_baseline: 0.0    # m; 0 = wait for the right CameraInfo
+    fallback_intrinsics: [0.0, 0.0, 0.0, 0.0]  # fx, fy, cx, cy at the image size; all four 0 =
+                              # wait; anything else needs fx, fy in [1e-3, 1e6] px, cx, cy >= 0
+    fallback_baseline: 0.0    # m; 0 = wait for the right CameraInfo, else within [1e-3, 100] m
 
     # --- frames (REP-105 / REP-103) --------------------------------------------------------
     odom_frame: "odom"        # odometry origin = base_frame at the first image
@@ -45,8 +47,9 @@
                               # pair measures disparity (beyond the paper, which uses the right
                               # camera for training only); false = the network's depth alone
     path_max_length: 1000     # poses kept in the path message; 0 = all
-    trajectory_file: ""       # KITTI-format camera trajectory written on shutdown ("" = none),
-                              # for sganvo-eval; the 13-number indexed form if frames were dropped
+    trajectory_file: ""       # KITTI-format camera trajectory for sganvo-eval ("" = none), written
+                              # at shutdown (SIGINT or SIGTERM); the 13-number indexed form if
+                              # frames were dropped or failed
     # Covariance (diagonal, per frame): these standard deviations, multiplied by
     # max(1, stereo residual / stereo_residual_reference), where the stereo residual is the mean
     # |I_left - I_right warped by the left disparity| (intensities in [0, 1]). The pose

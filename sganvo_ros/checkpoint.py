@@ -2,6 +2,8 @@
 
 Loading always uses ``torch.load(weights_only=True)``, so a checkpoint can never run code;
 every way a file can be wrong ends in one :class:`CheckpointError` line that names the file.
+The device to load onto is checked first, so a device this machine lacks is reported as
+such (:class:`DeviceError`), never as a broken file.
 """
 
 from __future__ import annotations
@@ -27,6 +29,10 @@ _PLAIN = (bool, int, float, str, type(None))
 
 class CheckpointError(ValueError):
     """A checkpoint file that cannot be used, with the reason in one line."""
+
+
+class DeviceError(ValueError):
+    """A torch device that is not a device name, or that this machine does not have."""
 
 
 @dataclass
@@ -97,13 +103,48 @@ def _first_line(error: BaseException, marker: str | None = None) -> str:
     return lines[0].split(". ")[0].rstrip(".")  # torch's first sentence says what failed
 
 
-def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> Checkpoint:
-    """Read a checkpoint written by :func:`save_checkpoint`; :class:`CheckpointError` if not."""
+def check_device(device: str | torch.device) -> torch.device:
+    """Return ``device`` parsed, or :class:`DeviceError` saying what is wrong with it."""
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise DeviceError(
+            f"device {device!r} is not a torch device name such as cpu, cuda or cuda:1"
+        ) from None
+    if parsed.type == "cpu":
+        return parsed
+    if parsed.type == "cuda":
+        if not torch.cuda.is_available():
+            raise DeviceError(f"device {device!r}: this machine has no usable CUDA GPU")
+        count = torch.cuda.device_count()
+        if parsed.index is not None and parsed.index >= count:
+            raise DeviceError(
+                f"device {device!r}: this machine has {count} CUDA GPU(s), "
+                f"cuda:0 to cuda:{count - 1}"
+            )
+        return parsed
+    try:  # other backends (mps, xpu, meta, ...): a tensor must get there and back
+        torch.zeros(1, device=parsed).cpu()
+    except Exception as error:  # each backend fails in its own way (Assertion, NotImplemented)
+        raise DeviceError(
+            f"device {device!r} cannot hold tensors here ({_first_line(error)})"
+        ) from None
+    return parsed
+
+
+def load_checkpoint(
+    path: str | os.PathLike, map_location: str | torch.device = "cpu"
+) -> Checkpoint:
+    """Read a checkpoint written by :func:`save_checkpoint`; :class:`CheckpointError` if not.
+
+    ``map_location`` is the device the tensors load onto (:class:`DeviceError` if unusable).
+    """
     path = Path(path)
+    device = check_device(map_location)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path}: no such file")
     try:
-        payload = torch.load(path, map_location=map_location, weights_only=True)
+        payload = torch.load(path, map_location=device, weights_only=True)
     except pickle.UnpicklingError as error:
         if "GLOBAL" in str(error):  # weights_only met a callable: the file would run code
             raise CheckpointError(
@@ -111,7 +152,7 @@ def load_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> Check
                 f"({_first_line(error, 'GLOBAL')})"
             ) from None
         raise CheckpointError(f"checkpoint {path} is truncated or not a torch file") from None
-    except (RuntimeError, EOFError, KeyError, OSError, ValueError) as error:
+    except Exception as error:  # damaged bytes surface as IndexError, struct.error, EOFError...
         raise CheckpointError(
             f"checkpoint {path} is truncated or not a torch file ({_first_line(error)})"
         ) from None
@@ -158,7 +199,7 @@ def non_finite_tensors(state: dict[str, Any]) -> list[str]:
     ]
 
 
-def load_model(path: str | os.PathLike, device: Any = "cpu") -> SGANVO:
+def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> SGANVO:
     """Build the network a checkpoint describes, load its weights, in ``eval()`` mode.
 
     Weights with a NaN or an infinity are refused: such a network computes nothing but NaN,

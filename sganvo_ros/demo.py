@@ -226,7 +226,7 @@ def run_demo(args: argparse.Namespace) -> dict:
 
         def settled() -> bool:
             status = recorder.status()
-            handled = int(status.get("processed", 0)) + int(status.get("dropped", 0))
+            handled = sum(int(status.get(k, 0)) for k in ("processed", "dropped", "failed_frames"))
             return handled >= len(sequence)
 
         recorder.wait(settled, 60, "vo_node to finish the bag")
@@ -268,6 +268,7 @@ def _score(out, sequence, index_of_stamp, trajectory, recorder, status, checkpoi
     report = {
         "checkpoint": str(checkpoint),
         "frames": len(sequence),
+        "failed_frames": int(status["failed_frames"]),
         "vo_node": status,
         "odometry": evaluation.to_dict(),
         "depth": depth_scores.to_dict() if depth_scores.images else None,
@@ -290,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     print(summary_table(report))
     print(
         f"vo_node: {status['processed']} of {report['frames']} frames processed, "
-        f"{status['dropped']} dropped; {float(status['processing_ms_mean']):.1f} ms mean, "
+        f"{status['dropped']} dropped, {status['failed_frames']} failed; "
+        f"{float(status['processing_ms_mean']):.1f} ms mean, "
         f"{float(status['processing_ms_p95']):.1f} ms p95 per frame"
     )
     print(f"wrote {args.out}/: trajectory.txt, metrics.json, trajectory.png, depth_*.png")

@@ -7,7 +7,8 @@ the :class:`~sganvo_ros.odometer.Odometer` and publishes. When frames arrive fas
 network runs, older pairs are overwritten (counted as ``dropped_busy``) rather than queued,
 so the output lags the camera by at most one frame. A bad message is counted under its
 reason, warned about at most once per ``warn_period`` per reason, and never raises out of
-a callback.
+a callback; a frame whose estimate is not finite is counted as failed and publishes nothing.
+SIGINT and SIGTERM both stop the node cleanly, writing ``trajectory_file``.
 
 Outputs (relative names): ``odom``, ``path``, ``depth/image``, ``depth/camera_info``,
 ``~/status`` (``diagnostic_msgs/DiagnosticArray``), service ``~/reset``
@@ -18,9 +19,12 @@ carries the stamp of the left image it came from.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import importlib.resources
 import math
 import os
+import re
+import signal
 import sys
 import threading
 import time
@@ -36,9 +40,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -46,9 +52,17 @@ from std_srvs.srv import Trigger
 from sganvo_ros.checkpoint import CheckpointError
 from sganvo_ros.data.ros_messages import rotation_to_quaternion
 from sganvo_ros.data.topics import StereoTopics
-from sganvo_ros.odometer import Odometer, OdometerConfig, OdometerInputError, OdometryEstimate
+from sganvo_ros.odometer import (
+    FrameFailure,
+    Odometer,
+    OdometerConfig,
+    OdometerInputError,
+    OdometryEstimate,
+)
 from sganvo_ros.pose_file import write_poses
 from sganvo_ros.ros_conversion import (
+    BASELINE_RANGE_M,
+    FOCAL_LENGTH_RANGE_PX,
     FORWARD_OPTICAL_ROTATION,
     MessageError,
     array_to_image,
@@ -67,10 +81,12 @@ from sganvo_ros.ros_conversion import (
     twist_from_motion,
 )
 from sganvo_ros.stereo_sync import LatestMailbox, StereoPairer
+from sganvo_ros.stop_signals import StopSignals
 
 SHIPPED_MODEL = "models/sganvo_lite.pt"  # package data of sganvo_ros
-# ~/status counters: messages received, pairs formed and processed, and every reason a
-# frame or message is thrown away (their sum is reported as ``dropped``).
+# ~/status counters: messages received, pairs formed and processed, every reason a frame or
+# message is thrown away (the dropped_* and bad_* ones sum to ``dropped``) and the frames
+# whose estimate was not finite (``failed_frames``).
 COUNTERS = (
     "received_left",
     "received_right",
@@ -78,11 +94,13 @@ COUNTERS = (
     "received_right_info",
     "pairs",
     "processed",
+    "failed_frames",
     "dropped_busy",
     "dropped_unpaired",
     "dropped_no_camera_info",
     "dropped_size_mismatch",
     "dropped_duplicate_stamp",
+    "dropped_reset",
     "bad_encoding",
     "bad_buffer",
     "bad_size",
@@ -93,6 +111,14 @@ COUNTERS = (
     "internal_errors",
 )
 _TOPICS = StereoTopics()
+TOPIC_PARAMETERS = (
+    "left_image_topic",
+    "right_image_topic",
+    "left_camera_info_topic",
+    "right_camera_info_topic",
+)
+UNSET_INTRINSICS = [0.0, 0.0, 0.0, 0.0]  # fallback_intrinsics: wait for CameraInfo
+SIGNAL_POLL_S = 0.1  # the spin loop looks for a shutdown signal this often
 
 
 def _doc(text: str) -> dict[str, Any]:
@@ -156,8 +182,8 @@ class NodeSettings:
         default="", **_doc("KITTI-format camera trajectory written on shutdown; empty = none")
     )
     fallback_intrinsics: list[float] = field(
-        default_factory=lambda: [0.0, 0.0, 0.0, 0.0],
-        **_doc("fx, fy, cx, cy at the image size when no CameraInfo came; zeros = wait"),
+        default_factory=lambda: list(UNSET_INTRINSICS),
+        **_doc("fx, fy, cx, cy at the image size when no CameraInfo came; all four 0 = wait"),
     )
     fallback_baseline: float = field(
         default=0.0, **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait")
@@ -176,25 +202,61 @@ class NodeSettings:
     warn_period: float = field(default=5.0, **_doc("min seconds between warnings per reason"))
 
     def __post_init__(self) -> None:
-        checks = {
-            "pairing_tolerance": self.pairing_tolerance >= 0,
-            "qos_reliability": self.qos_reliability in ("best_effort", "reliable"),
-            "qos_depth": self.qos_depth >= 1,
-            "path_max_length": self.path_max_length >= 0,
-            "depth_every": self.depth_every >= 1,
-            "torch_threads": self.torch_threads >= 0,
-            "base_to_camera_translation": len(self.base_to_camera_translation) == 3,
-            "base_to_camera_rotation": len(self.base_to_camera_rotation) == 4,
-            "fallback_intrinsics": len(self.fallback_intrinsics) == 4,
-            "fallback_baseline": self.fallback_baseline >= 0,
-            "status_period": self.status_period > 0,
-            "log_period": self.log_period > 0,
-            "warn_period": self.warn_period >= 0,
-        }
-        bad = [name for name, ok in checks.items() if not ok]
+        bad = {name: want for name, (ok, want) in self._checks().items() if not ok}
         if bad:
-            values = ", ".join(f"{name}={getattr(self, name)!r}" for name in bad)
+            values = "; ".join(
+                f"{name}={getattr(self, name)!r} ({want})" for name, want in bad.items()
+            )
             raise ValueError(f"invalid vo_node parameter(s): {values}")
+
+    def _checks(self) -> dict[str, tuple[bool, str]]:
+        """``name: (valid, what a valid value is)`` of every parameter with a constraint."""
+        return {
+            "pairing_tolerance": (0 <= self.pairing_tolerance < math.inf, "finite, >= 0 s"),
+            "qos_reliability": (
+                self.qos_reliability in ("best_effort", "reliable"),
+                "best_effort or reliable",
+            ),
+            "qos_depth": (self.qos_depth >= 1, ">= 1"),
+            "path_max_length": (self.path_max_length >= 0, ">= 0"),
+            "depth_every": (self.depth_every >= 1, ">= 1"),
+            "torch_threads": (self.torch_threads >= 0, ">= 0"),
+            "base_to_camera_translation": (
+                _finite_numbers(self.base_to_camera_translation, 3),
+                "3 finite numbers x, y, z",
+            ),
+            "base_to_camera_rotation": (
+                _finite_numbers(self.base_to_camera_rotation, 4)
+                and any(self.base_to_camera_rotation),
+                "a finite quaternion x, y, z, w, not all zero",
+            ),
+            "fallback_intrinsics": (
+                _fallback_intrinsics_valid(self.fallback_intrinsics),
+                "[0, 0, 0, 0] = unset, or fx, fy in "
+                f"[{FOCAL_LENGTH_RANGE_PX[0]:g}, {FOCAL_LENGTH_RANGE_PX[1]:g}] px and "
+                "finite cx, cy >= 0",
+            ),
+            "fallback_baseline": (
+                self.fallback_baseline == 0
+                or BASELINE_RANGE_M[0] <= self.fallback_baseline <= BASELINE_RANGE_M[1],
+                f"0 = unset, or [{BASELINE_RANGE_M[0]:g}, {BASELINE_RANGE_M[1]:g}] m",
+            ),
+            "status_period": (0 < self.status_period < math.inf, "finite, > 0 s"),
+            "log_period": (0 < self.log_period < math.inf, "finite, > 0 s"),
+            "warn_period": (0 <= self.warn_period < math.inf, "finite, >= 0 s"),
+            **{
+                name: (_is_topic_name(getattr(self, name)), "a valid ROS topic name")
+                for name in TOPIC_PARAMETERS
+            },
+        }
+
+    @property
+    def fallback_k(self) -> np.ndarray | None:
+        """``K`` of ``fallback_intrinsics``, or None when they are unset."""
+        if self.fallback_intrinsics == UNSET_INTRINSICS:
+            return None
+        fx, fy, cx, cy = self.fallback_intrinsics
+        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -217,6 +279,29 @@ class NodeSettings:
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,
         )
+
+
+def _finite_numbers(values: list[float], count: int) -> bool:
+    return len(values) == count and all(math.isfinite(v) for v in values)
+
+
+def _fallback_intrinsics_valid(values: list[float]) -> bool:
+    """Unset (all four zero), or a plausible fx, fy, cx, cy: never a silent "wait"."""
+    if values == UNSET_INTRINSICS:
+        return True
+    if not _finite_numbers(values, 4):
+        return False
+    fx, fy, cx, cy = values
+    low, high = FOCAL_LENGTH_RANGE_PX
+    return low <= fx <= high and low <= fy <= high and cx >= 0 and cy >= 0
+
+
+def _is_topic_name(name: str) -> bool:
+    try:
+        validate_topic_name(name)
+    except InvalidTopicNameException:
+        return False
+    return True
 
 
 def shipped_checkpoint() -> Path:
@@ -386,7 +471,23 @@ class VoNode(Node):
             )
             value = self.declare_parameter(f.name, default, descriptor).value
             values[f.name] = _typed_like(f.name, default, value)
+        self._warn_unknown_parameters()
         return NodeSettings.from_dict(values)
+
+    def _warn_unknown_parameters(self) -> None:
+        """Warn about each given parameter nobody declared: a misspelt name is otherwise lost.
+
+        rclpy keeps this node's ``--params-file`` and ``-p`` values in the Node's
+        ``_parameter_overrides`` (there is no public accessor); rclpy's own parameters, such
+        as ``use_sim_time``, are declared by now, so what is undeclared is unknown.
+        """
+        known = [f.name for f in fields(NodeSettings)]
+        for name in sorted(self._parameter_overrides):
+            if self.has_parameter(name):
+                continue
+            close = difflib.get_close_matches(name, known, n=1)
+            hint = f"; did you mean {close[0]}?" if close else ""
+            self.get_logger().warning(f"unknown parameter {name} is ignored{hint}")
 
     # ---- subscriptions (executor thread) ----------------------------------------------
 
@@ -483,9 +584,8 @@ class VoNode(Node):
                     f"{s.left_camera_info_topic}: CameraInfo is {info_width}x{info_height} "
                     f"but the image is {width}x{height}",
                 )
-        elif s.fallback_intrinsics[0] > 0:
-            fx, fy, cx, cy = s.fallback_intrinsics
-            k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        elif s.fallback_k is not None:
+            k = s.fallback_k
         else:
             return None
         if baseline is None and s.fallback_baseline > 0:
@@ -533,6 +633,12 @@ class VoNode(Node):
     def _process(self, frame: _Frame) -> None:
         start = time.perf_counter()
         with self._odometer_lock:
+            with self._lock:
+                before_reset = frame.sequence < self._origin
+                if before_reset:
+                    self.counters["dropped_reset"] += 1
+            if before_reset:
+                return  # formed before a reset: it belongs to no trajectory
             last = self.odometer.last_stamp_ns
             if last is not None and frame.stamp_ns == last:
                 self._reject("dropped_duplicate_stamp", f"second frame at stamp {last} ns")
@@ -549,6 +655,9 @@ class VoNode(Node):
                 )
             except OdometerInputError as err:
                 self._reject("bad_calibration", str(err))
+                return
+            except FrameFailure as err:
+                self._reject("failed_frames", str(err))
                 return
             self._publish(frame, estimate)
         self._times.add(time.perf_counter() - start)
@@ -606,7 +715,7 @@ class VoNode(Node):
             self._origin = self._sequence if origin is None else origin
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
-        self._mailbox.clear()
+        # A pair still waiting (mailbox or CameraInfo) is dropped by _process as dropped_reset.
         with self._odometer_lock:
             self._reset_odometry("resets_service")
         self.get_logger().info("odometry reset by service call")
@@ -649,11 +758,14 @@ class VoNode(Node):
 
     def _publish_status(self) -> None:
         values = self.status()
-        level = DiagnosticStatus.OK if values["internal_errors"] == 0 else DiagnosticStatus.WARN
+        troubled = values["internal_errors"] or values["failed_frames"]
         status = DiagnosticStatus(
-            level=level,
+            level=DiagnosticStatus.WARN if troubled else DiagnosticStatus.OK,
             name=f"{self.get_fully_qualified_name()}: visual odometry",
-            message=f"{values['processed']} frames processed, {values['dropped']} dropped",
+            message=(
+                f"{values['processed']} frames processed, {values['dropped']} dropped, "
+                f"{values['failed_frames']} failed"
+            ),
             hardware_id=self.settings.device,
             values=[
                 KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
@@ -698,30 +810,57 @@ class VoNode(Node):
         self.write_trajectory()
 
 
+def _announce_shutdown(received: signal.Signals) -> None:
+    rclpy.logging.get_logger("vo_node").info(
+        f"{received.name} received: shutting down (send it again to stop at once)"
+    )
+
+
+def _spin_until_signal(
+    executor: SingleThreadedExecutor, context: rclpy.Context, signals: StopSignals
+) -> None:
+    """Spin in SIGNAL_POLL_S slices: a Python signal handler runs only once the wait returns.
+
+    The node runs in its own Context, for which rclpy installs no handler: without
+    :class:`StopSignals` SIGTERM would kill it before the trajectory is written.
+    """
+    while not signals.requested and context.ok():
+        try:
+            executor.spin_once(timeout_sec=SIGNAL_POLL_S)
+        except ExternalShutdownException:
+            return
+
+
+def _start_up_error(text: str) -> int:
+    """Print the one ``error:`` line of a start-up failure; the exit status 2."""
+    print(f"error: {text}", file=sys.stderr)
+    return 2
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run ``vo_node`` until shutdown (Ctrl-C or SIGTERM); 2 on a start-up error."""
+    """Run ``vo_node`` until SIGINT or SIGTERM; 2, with one ``error:`` line, at a bad start."""
     args = sys.argv if argv is None else ["vo_node", *argv]
     context = rclpy.Context()
-    rclpy.init(args=args, context=context)
-    node = None
     try:
+        rclpy.init(args=args, context=context)
+    except RuntimeError as err:  # rclpy's RCLError: ROS arguments it cannot parse
+        return _start_up_error(re.sub(r", at \S+:\d+", "", str(err)))
+    node = None
+    with StopSignals(_announce_shutdown) as signals:
         try:
-            node = VoNode(context=context)
-        except (FileNotFoundError, CheckpointError, ValueError) as err:
-            rclpy.logging.get_logger("vo_node").error(str(err))
-            return 2
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        try:
-            executor.spin()
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        return 0
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+            try:
+                node = VoNode(context=context)
+            except (FileNotFoundError, CheckpointError, ValueError) as err:
+                return _start_up_error(str(err))
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            _spin_until_signal(executor, context, signals)
+            return 0
+        finally:
+            if node is not None:
+                node.close()
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
 
 
 if __name__ == "__main__":

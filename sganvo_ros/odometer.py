@@ -53,6 +53,15 @@ class OdometerInputError(ValueError):
     """An image, calibration or stamp the odometer cannot use; the text names it."""
 
 
+class FrameFailure(RuntimeError):
+    """The frame gave a non-finite motion or depth; the odometer is as it was before it.
+
+    Raised rather than returned so that no caller can publish or score the NaN: the pose
+    chain, the recurrent state and the previous frame are untouched, so the next frame's
+    motion is estimated from the last good one and the chain goes on from the held pose.
+    """
+
+
 @dataclass(frozen=True)
 class OdometerConfig:
     """How the odometer resets its memory and sizes its uncertainty.
@@ -188,6 +197,7 @@ class Odometer:
         self._frames_in_window = 0
         self._last_stamp_ns: int | None = None
         self._index = 0
+        self.failed_frames = 0
 
     @property
     def last_stamp_ns(self) -> int | None:
@@ -206,6 +216,8 @@ class Odometer:
         ``left``/``right``: ``[H, W, 3]`` uint8 RGB at the camera's size (``right`` may be
         None); ``intrinsics``: the left camera's 3x3 ``K`` at that size; ``stamp_ns`` must
         increase from frame to frame; ``baseline`` in metres (default from the config).
+        Raises :class:`FrameFailure` (and counts it in ``failed_frames``) when the network
+        or the refinement gives a non-finite result.
         """
         self._check_inputs(left, right, intrinsics, stamp_ns, baseline)
         left_small, k_net = self._resize(left, intrinsics)
@@ -214,14 +226,12 @@ class Odometer:
         right_t = None if right_small is None else self._to_tensor(right_small)
         base = self.config.default_baseline if baseline is None else float(baseline)
         hidden_reset = self.reset_every > 0 and self._frames_in_window == self.reset_every
-        if hidden_reset:
-            self._state = self.model.reset_hidden(self._state)
-            self._frames_in_window = 0
+        state_in = self.model.reset_hidden(self._state) if hidden_reset else self._state
         first = self._last_stamp_ns is None
-        previous_image = self._state.previous_image
+        previous_image = state_in.previous_image
         with torch.inference_mode():
             baseline_t = torch.tensor([base], dtype=torch.float32, device=self.device)
-            out, state = self.model.step(left_t, self._state, k_net[None], baseline_t)
+            out, state = self.model.step(left_t, state_in, k_net[None], baseline_t)
             disparity, depth, measured = out.disparities[0], out.depth, None
             if right_small is not None and self.stereo_fusion is not None:
                 disparity, measured = self._fuse_stereo(left_small, right_small, disparity)
@@ -233,8 +243,9 @@ class Odometer:
                 motion, _ = refine_motion(
                     previous_image, left_t, depth, motion, k_net, self.refinement
                 )
+        self._check_finite(stamp_ns, motion, out.t_prev_cur[0], depth, out.depth)
         self._state = state.detach()
-        self._frames_in_window += 1
+        self._frames_in_window = 1 if hidden_reset else self._frames_in_window + 1
         t_prev_cur = np.eye(4) if first else _rigid_float64(motion)
         network_t_prev_cur = np.eye(4) if first else _rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
@@ -265,6 +276,14 @@ class Odometer:
         )
         self._index += 1
         return estimate
+
+    def _check_finite(self, stamp_ns: int, *outputs: torch.Tensor) -> None:
+        if all(bool(torch.isfinite(t).all()) for t in outputs):
+            return
+        self.failed_frames += 1
+        raise FrameFailure(
+            f"frame at {stamp_ns} ns gave a non-finite motion or depth; holding the last pose"
+        )
 
     def _fuse_stereo(
         self, left: np.ndarray, right: np.ndarray, disparity: torch.Tensor

@@ -5,6 +5,11 @@ out as the bag stores them, serialized CDR handed to ``Publisher.publish(bytes)`
 message is decoded or re-encoded on the way and every stamp stays as recorded. Timing
 follows the bag's receive times, scaled by ``--rate``; ``--clock`` publishes ``/clock``
 for nodes running with ``use_sim_time``.
+
+A record that cannot be read (a damaged chunk or page part-way through the bag) stops the
+replay with an error naming the bag and the record, after what came before it has been
+delivered: exit status 2. Skipping it instead would hand subscribers a gap they cannot see
+from the stamps alone, and a replay that exits 0 is taken for a whole bag.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import importlib
 import logging
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -25,9 +30,13 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 
+from sganvo_ros.arguments import int_in_range, non_negative_float, positive_float
+
 LOG = logging.getLogger("sganvo_ros.play")
 MATCH_SETTLE_S = 0.5
 DELIVERY_TIMEOUT_S = 5.0  # how long the last messages may take to be acknowledged
+POLL_S = 0.1  # the longest sleep between checks that the context is still up
+MAX_QOS_DEPTH = 2**31 - 1  # the largest history depth rclpy passes on
 
 
 class BagPlayError(ValueError):
@@ -59,6 +68,24 @@ def _opened(bag: Path) -> Iterator[Reader]:
         reader.close()
 
 
+def _records(bag: Path, records: Iterable) -> Iterator:
+    """Yield ``records``, turning a failure to read the next one into BagPlayError."""
+    iterator = iter(records)
+    index = 0
+    while True:
+        try:
+            record = next(iterator)
+        except StopIteration:
+            return
+        except Exception as err:  # rosbags raises ReaderError, apsw CorruptError, struct.error
+            raise BagPlayError(
+                f"{bag}: record {index} of the replayed topics is damaged ({err}); "
+                f"stopped after the {index} before it"
+            ) from None
+        yield record
+        index += 1
+
+
 class Player:
     """Publishers for a bag's topics and the paced loop that feeds them."""
 
@@ -71,8 +98,6 @@ class Player:
         topics: list[str] | None = None,
         qos_depth: int = 10,
     ) -> None:
-        if rate <= 0:
-            raise BagPlayError(f"--rate must be > 0, got {rate}")
         self.node, self.bag, self.rate = node, bag, rate
         self.clock_period = 1.0 / clock_hz if clock_hz else None
         with _opened(bag) as reader:
@@ -124,7 +149,8 @@ class Player:
             connections = [c for c in reader.connections if c.topic in self.publishers]
             start_wall: float | None = None
             first_ns = 0
-            for connection, timestamp, raw in reader.messages(connections=connections):
+            records = _records(self.bag, reader.messages(connections=connections))
+            for connection, timestamp, raw in records:
                 if start_wall is None:
                     start_wall, first_ns = time.monotonic(), timestamp
                 target = start_wall + (timestamp - first_ns) * 1e-9 / self.rate
@@ -141,10 +167,9 @@ class Player:
             remaining = target - time.monotonic()
             if remaining <= 0:
                 return
+            time.sleep(min(remaining, self.clock_period or POLL_S))
             if self.clock_pub is None:
-                time.sleep(remaining)
-                return
-            time.sleep(min(remaining, self.clock_period))
+                continue
             # /clock keeps ticking between messages, ending at the next message's time
             behind_s = max(0.0, target - time.monotonic()) * self.rate
             self._publish_clock(bag_ns - int(behind_s * 1e9))
@@ -159,10 +184,12 @@ class Player:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sganvo-play", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="rosbag2 folder (MCAP or SQLite 3)")
-    parser.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
+    parser.add_argument(
+        "--rate", type=positive_float, default=1.0, help="speed factor (default 1)"
+    )
     parser.add_argument(
         "--clock",
-        type=float,
+        type=positive_float,
         nargs="?",
         const=40.0,
         default=None,
@@ -173,13 +200,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--topics", nargs="+", help="replay only these topics")
     parser.add_argument(
         "--wait-for-subscribers",
-        type=float,
+        type=non_negative_float,
         default=0.0,
         metavar="S",
         help="first wait up to S seconds until every replayed topic has a subscriber "
         "(then 0.5 s more, for the subscribers to match back)",
     )
-    parser.add_argument("--qos-depth", type=int, default=10, help="publisher history depth")
+    parser.add_argument(
+        "--qos-depth",
+        type=int_in_range(1, MAX_QOS_DEPTH),
+        default=10,
+        help="publisher history depth",
+    )
     return parser
 
 
@@ -197,10 +229,14 @@ def main(argv: list[str] | None = None) -> int:
         ):
             LOG.warning("not every topic has a subscriber after %.1f s", args.wait_for_subscribers)
         start = time.monotonic()
-        while context.ok():
-            player.play_once()
-            if not args.loop:
-                break
+        try:
+            while context.ok():
+                player.play_once()
+                if not args.loop:
+                    break
+        except BagPlayError:
+            player.wait_until_delivered()  # what was played before the damage still arrives
+            raise
         if not player.wait_until_delivered():
             LOG.warning("some messages were not acknowledged within %.0f s", DELIVERY_TIMEOUT_S)
         LOG.info(

@@ -34,6 +34,9 @@ ENCODINGS: dict[str, tuple[int, np.dtype]] = {
 COLOUR_ENCODINGS = ("rgb8", "bgr8", "mono8", "rgba8", "bgra8")
 # Optical camera (x right, y down, z forward) looking along a REP-103 base's x axis.
 FORWARD_OPTICAL_ROTATION = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+# What a calibration may say, wider than any real camera yet far inside float32's range.
+FOCAL_LENGTH_RANGE_PX = (1e-3, 1e6)
+BASELINE_RANGE_M = (1e-3, 100.0)
 
 
 class MessageError(ValueError):
@@ -128,27 +131,59 @@ def array_to_image(array: np.ndarray, encoding: str, header: Header) -> Image:
 
 
 def camera_info_intrinsics(msg: CameraInfo, topic: str = "camera_info") -> np.ndarray:
-    """Return the 3x3 ``K`` of a CameraInfo, checked finite with positive focal lengths."""
+    """Return the 3x3 ``K`` of a CameraInfo, checked to be a plausible pinhole camera.
+
+    Finite in float64 is not enough: the network runs in float32, where an fx of 1e300 is
+    inf, so the focal lengths must lie in :data:`FOCAL_LENGTH_RANGE_PX` and the principal
+    point inside the image.
+    """
     k = np.asarray(msg.k, dtype=np.float64).reshape(3, 3)
-    if msg.width == 0 or msg.height == 0:
-        raise MessageError("calibration", f"{topic}: zero image size {msg.width}x{msg.height}")
-    if not np.isfinite(k).all() or k[0, 0] <= 0 or k[1, 1] <= 0 or k[2, 2] != 1.0:
+    width, height = int(msg.width), int(msg.height)
+    if width == 0 or height == 0:
+        raise MessageError("calibration", f"{topic}: zero image size {width}x{height}")
+    fx, skew, cx, fy, cy = k[0, 0], k[0, 1], k[0, 2], k[1, 1], k[1, 2]
+    low, high = FOCAL_LENGTH_RANGE_PX
+    pinhole = np.array_equal(k[2], [0.0, 0.0, 1.0]) and k[1, 0] == 0.0
+    if not (pinhole and low <= fx <= high and low <= fy <= high and abs(skew) <= high):
         raise MessageError(
-            "calibration", f"{topic}: invalid K (fx={k[0, 0]}, fy={k[1, 1]}, k22={k[2, 2]})"
+            "calibration",
+            f"{topic}: invalid K {k.tolist()}: want fx, fy in [{low:g}, {high:g}] px, "
+            f"|skew| <= {high:g} and [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]",
+        )
+    if not (0.0 <= cx <= width and 0.0 <= cy <= height):
+        raise MessageError(
+            "calibration",
+            f"{topic}: principal point K ({cx}, {cy}) lies outside the {width}x{height} image",
         )
     return k
 
 
 def camera_info_baseline(msg: CameraInfo, topic: str = "camera_info") -> float:
-    """Stereo baseline in metres from a right CameraInfo: ``P[0,3] = -fx * b``."""
+    """Stereo baseline in metres from a right CameraInfo: ``P[0,3] = -fx * b``.
+
+    Checked to lie in :data:`BASELINE_RANGE_M`, which also keeps ``P`` finite in float32.
+    """
     p = np.asarray(msg.p, dtype=np.float64).reshape(3, 4)
     fx, tx = p[0, 0], p[0, 3]
-    if not (math.isfinite(fx) and math.isfinite(tx)) or fx <= 0 or tx >= 0:
+    low, high = FOCAL_LENGTH_RANGE_PX
+    if not low <= fx <= high:
+        raise MessageError(
+            "calibration", f"{topic}: P[0,0]={fx} is no focal length (want [{low:g}, {high:g}] px)"
+        )
+    if not tx < 0:
         raise MessageError(
             "calibration",
             f"{topic}: P[0,3]={tx} carries no right-camera baseline (expected -fx * b < 0)",
         )
-    return baseline_from_projection(p)
+    baseline = baseline_from_projection(p)
+    low, high = BASELINE_RANGE_M
+    if not low <= baseline <= high:
+        raise MessageError(
+            "calibration",
+            f"{topic}: P[0,3]={tx} gives a baseline of {baseline:g} m "
+            f"(want [{low:g}, {high:g}] m)",
+        )
+    return baseline
 
 
 def intrinsics_to_camera_info(

@@ -130,13 +130,6 @@ class LatestMailbox(Generic[T]):
             item, self._item, self._full = self._item, None, False
             return item
 
-    def clear(self) -> bool:
-        """Discard a waiting item without counting it as dropped; return whether one waited."""
-        with self._condition:
-            had_item = self._full
-            self._item, self._full = None, False
-            return had_item
-
     def close(self) -> None:
         """Wake every waiting ``get`` for good (shutdown)."""
         with self._condition:

@@ -13,6 +13,7 @@ from sganvo_ros.checkpoint import (
     FORMAT,
     VERSION,
     CheckpointError,
+    DeviceError,
     load_checkpoint,
     load_model,
     save_checkpoint,
@@ -135,6 +136,41 @@ def test_truncated_file(tmp_path: Path) -> None:
     assert "truncated or not a torch file" in _error_line(path)
     path.write_bytes(b"not a checkpoint at all")
     assert "truncated or not a torch file" in _error_line(path)
+
+
+@pytest.mark.parametrize(
+    "data",
+    [b"\x80", b"\x80\x02", bytes(range(256)), b"PK\x03\x04" + bytes(50), b"\x80\x02}q\x00."],
+    ids=["one-byte", "protocol-only", "random", "zip-header", "tiny-pickle"],
+)
+def test_random_bytes_are_one_error_line(tmp_path: Path, data: bytes) -> None:
+    """A single byte used to escape as IndexError, others as EOFError or struct.error."""
+    path = tmp_path / "random.pt"
+    path.write_bytes(data)
+    assert "truncated or not a torch file" in _error_line(path)
+
+
+@pytest.mark.parametrize(
+    ("device", "words"),
+    [
+        ("banana", "is not a torch device name"),
+        ("cuda:-1", "is not a torch device name"),
+        ("meta", "cannot hold tensors here"),
+        pytest.param(
+            "cuda:7",
+            "CUDA GPU",
+            marks=pytest.mark.skipif(torch.cuda.device_count() > 7, reason="has 8 GPUs"),
+        ),
+    ],
+)
+def test_bad_device_is_reported_as_the_device(tmp_path: Path, device: str, words: str) -> None:
+    path, _, _ = _saved(tmp_path)
+    for load in (load_model, lambda p, d: load_checkpoint(p, map_location=d)):
+        with pytest.raises(DeviceError) as info:
+            load(path, device)
+        message = str(info.value)
+        assert f"device {device!r}" in message and words in message
+        assert "checkpoint" not in message and "\n" not in message
 
 
 def test_pickle_that_would_run_code(tmp_path: Path) -> None:

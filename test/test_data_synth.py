@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from photometric_testkit import stereo_error, temporal_error
 
+from sganvo_ros.data import synth as synth_module
 from sganvo_ros.data.camera_rig import KITTI_BASELINE_M, kitti_rig
 from sganvo_ros.data.depth_png import read_depth_png, write_depth_png
 from sganvo_ros.data.kitti import KittiSequence
@@ -135,17 +136,24 @@ def test_depth_png_round_trip(tmp_path):
     assert back[1].tolist() == [0.0, 0.0, 0.0]
 
 
-@pytest.mark.parametrize(
-    "args, message",
-    [
-        (["--size", "416by128"], "WIDTHxHEIGHT"),
-        (["--frames", "0"], "at least 1"),
-    ],
-)
-def test_cli_rejects_bad_arguments(tmp_path, capsys, args, message):
-    assert main(["--out", str(tmp_path)] + args) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and message in err
+def test_an_interrupted_render_leaves_no_sequence_behind(tmp_path, monkeypatch):
+    """Frame 2 of 3 fails: no sequence folder, no poses file, no hidden partial folder."""
+    written = []
+
+    def fail_on_the_second(path, depth):
+        written.append(path)
+        if len(written) == 2:
+            raise KeyboardInterrupt
+        write_depth_png(path, depth)
+
+    monkeypatch.setattr(synth_module, "write_depth_png", fail_on_the_second)
+    with pytest.raises(KeyboardInterrupt):
+        synthesize(tmp_path, "00", frames=3, size=(32, 16))
+    assert list((tmp_path / "sequences").iterdir()) == []
+    assert not (tmp_path / "poses" / "00.txt").exists()
+    monkeypatch.undo()
+    folder = synthesize(tmp_path, "00", frames=3, size=(32, 16))  # the same call now works
+    assert len(KittiSequence(tmp_path, "00")) == 3 and folder == tmp_path / "sequences" / "00"
 
 
 def test_cli_rejects_short_trajectory_and_existing_output(tmp_path, capsys):

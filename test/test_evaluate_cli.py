@@ -97,7 +97,7 @@ def test_odometry_on_the_kitti_folder(capsys):
 def test_bad_input_is_one_error_line(folders, tmp_path, capsys):
     gt, _ = folders
     bad = tmp_path / "00.txt"
-    bad.write_text(" ".join(["1"] * 12) + "\nnot a pose\n")
+    bad.write_text("1 0 0 0 0 1 0 0 0 0 1 0\nnot a pose\n")
     assert main(["odometry", "--gt", str(gt), "--result", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "00.txt:2:" in err
@@ -114,11 +114,34 @@ def test_nan_poses_show_in_the_table(folders, tmp_path, capsys):
     poses = _drive(300, 0.002)
     poses[10] = np.nan
     write_poses(tmp_path / "nan" / "01.txt", poses)
-    argv = ["odometry", "--gt", str(gt), "--result", str(tmp_path / "nan"), "--json", "-"]
-    assert main(argv) == 0
+    argv = ["odometry", "--gt", str(gt), "--result", str(tmp_path / "nan")]
+    assert main([*argv, "--json", "-"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["sequences"]["01"]["nan_frames"] == [10]
     assert report["pooled"]["nan_poses"] == 1
+    assert main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    column = lines[1].split().index("non-finite")
+    assert [line.split()[column] for line in lines[3:]] == ["1", "1"]  # 01 and all
+
+
+def test_a_result_with_no_finite_pose_is_an_error(folders, tmp_path, capsys):
+    gt, _ = folders
+    write_poses(tmp_path / "nan" / "01.txt", np.full((300, 4, 4), np.nan))
+    for subcommand in ("odometry", "snippets"):
+        argv = [subcommand, "--gt", str(gt), "--result", str(tmp_path / "nan")]
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "01.txt has no finite pose" in err[0]
+
+
+def test_depth_counts_images_without_ground_truth(tmp_path, capsys):
+    np.savez(tmp_path / "gt.npz", a=np.full((4, 6), 5.0), b=np.zeros((4, 6)))
+    np.savez(tmp_path / "pred.npz", a=np.full((4, 6), 5.0), b=np.full((4, 6), 5.0))
+    argv = ["depth", "--gt", str(tmp_path / "gt.npz"), "--pred", str(tmp_path / "pred.npz")]
+    assert main([*argv, "--no-garg-crop"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2].split()[:2] == ["1", "1"]  # one image scored, one without ground truth
 
 
 def test_snippets_table_and_json(folders, tmp_path, capsys):
@@ -143,8 +166,8 @@ def test_depth_table_and_json(tmp_path, capsys):
     argv = ["depth", "--gt", str(tmp_path / "gt"), "--pred", str(tmp_path / "pred")]
     assert main([*argv, "--out", str(out)]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert "Abs Rel" in lines[0]
-    assert lines[2].split()[:2] == ["2", "0.2000"]
+    assert "Abs Rel" in lines[0] and "no gt" in lines[0]
+    assert lines[2].split()[:3] == ["2", "0", "0.2000"]
     report = json.loads((out / "depth.json").read_text())
     assert report["abs_rel"] == pytest.approx(0.2)
     assert report["config"]["garg_crop"] is True

@@ -125,6 +125,45 @@ def test_pickled_npz_is_refused(tmp_path):
         DepthMaps(tmp_path / "gt_depths.npz")
 
 
+@pytest.mark.parametrize(
+    ("name", "data", "words"),
+    [
+        ("cut.npz", b"PK\x03\x04" + bytes(40), r"damaged \(BadZipFile"),
+        ("noise.npz", bytes(range(64)), "not an .npy or .npz file"),
+        ("cut.npy", b"\x93NUMPY\x01\x00" + bytes(20), "damaged"),
+    ],
+    ids=["cut-npz", "noise-npz", "cut-npy"],
+)
+def test_damaged_numpy_files_name_the_file(tmp_path, name, data, words):
+    """A corrupt .npz used to escape as a BadZipFile traceback."""
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(DepthEvalError, match=words) as err:
+        DepthMaps(path)
+    assert str(path) in str(err.value)
+
+
+def test_damaged_npy_in_a_folder_names_the_file(tmp_path):
+    (tmp_path / "pred").mkdir()
+    (tmp_path / "pred" / "a.npy").write_bytes(b"garbage")
+    with pytest.raises(DepthEvalError, match=r"pred/a\.npy: not an \.npy"):
+        DepthMaps(tmp_path / "pred").read("a")
+
+
+def test_non_finite_prediction_names_its_file(tmp_path):
+    np.savez(tmp_path / "gt.npz", a=np.ones((3, 4)))
+    np.savez(tmp_path / "pred.npz", a=np.full((3, 4), np.nan))
+    with pytest.raises(DepthEvalError, match=r"pred\.npz\[a\]: 12 non-finite depths"):
+        evaluate_depth(DepthMaps(tmp_path / "gt.npz"), DepthMaps(tmp_path / "pred.npz"), NO_CROP)
+
+
+def test_non_finite_ground_truth_is_no_depth(tmp_path):
+    gt = np.full((3, 4), 2.0)
+    gt[0] = np.nan
+    result = evaluate_depth_map(gt, np.full((3, 4), 2.0), NO_CROP)
+    assert result.pixels == 8 and result.metrics["abs_rel"] == 0.0
+
+
 def test_missing_predictions_and_bad_values_are_errors(tmp_path):
     np.savez(tmp_path / "gt.npz", a=np.ones((3, 4)), b=np.ones((3, 4)))
     np.savez(tmp_path / "pred.npz", a=np.ones((3, 4)))

@@ -1,6 +1,7 @@
 """``sganvo-eval run``: the odometer over a KITTI folder or a bag, its files and its scores."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from vo_testkit import make_checkpoint, synthetic_drive
 from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.kitti2bag import convert
 from sganvo_ros.evaluate.cli import main
-from sganvo_ros.odometer import Odometer, OdometerConfig
+from sganvo_ros.odometer import FrameFailure, Odometer, OdometerConfig, OdometerInputError
 from sganvo_ros.pose_file import read_poses
 
 FRAMES = 12
@@ -91,3 +92,69 @@ def test_bad_checkpoint_is_one_error_line(inputs, tmp_path, capsys):
     assert main(args + ["--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and "missing.pt" in err[0]
+
+
+def _failing_on(monkeypatch, frames: set[int], error: Exception) -> None:
+    """Make the odometer's steps number ``frames`` (0-based) raise ``error``, untouched."""
+    step, calls = Odometer.step, []
+
+    def flaky(self, *args, **kwargs):
+        calls.append(None)
+        if len(calls) - 1 in frames:
+            raise error
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(Odometer, "step", flaky)
+
+
+def test_failed_frames_are_counted_and_left_out_of_every_score(
+    inputs, tmp_path, capsys, monkeypatch
+):
+    checkpoint, root, _ = inputs
+    _failing_on(monkeypatch, {3, 4}, FrameFailure("non-finite motion"))
+    out = tmp_path / "out"
+    argv = ["run", "--checkpoint", str(checkpoint), "--bag", str(root), "--sequence", "00"]
+    assert main([*argv, "--out", str(out)]) == 0
+    frames, _ = read_poses(out / "trajectory.txt")
+    kept = [f for f in range(FRAMES) if f not in (3, 4)]
+    assert frames.tolist() == kept  # indexed form: the failed frames have no line
+    assert len(read_poses(out / "trajectory_network.txt")[0]) == FRAMES - 2
+    assert len((out / "times.txt").read_text().split()) == FRAMES - 2
+    assert len(list((out / "depth").glob("*.png"))) == FRAMES - 2
+    report = json.loads((out / "metrics.json").read_text())
+    assert report["frames"] == FRAMES and report["failed_frames"] == 2
+    assert report["failed_frame_indices"] == [3, 4]
+    for part in (report, report["network"]):
+        assert part["odometry"]["missing_frames"] == 2
+        assert part["odometry"]["evaluated_frames"] == FRAMES - 2
+        assert part["depth"]["images"] == FRAMES - 2
+    header, _, odometer_row, network_row = capsys.readouterr().out.splitlines()[:4]
+    cells = [re.split(r"\s{2,}", line.strip()) for line in (header, odometer_row, network_row)]
+    column = cells[0].index("failed") + 1  # the name column has no header
+    assert cells[1][column] == cells[2][column] == "2"
+
+
+def test_a_run_that_fails_part_way_leaves_no_output(inputs, tmp_path, capsys, monkeypatch):
+    checkpoint, root, _ = inputs
+    _failing_on(monkeypatch, {6}, OdometerInputError("frame 6: stamp goes backwards"))
+    out = tmp_path / "out"
+    argv = ["run", "--checkpoint", str(checkpoint), "--bag", str(root), "--sequence", "00"]
+    assert main([*argv, "--out", str(out)]) == 2
+    assert "stamp goes backwards" in capsys.readouterr().err
+    assert not out.exists()  # the depth PNGs of frames 0-5 were staged, then dropped
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_in_which_every_frame_failed_is_an_error_not_a_score(
+    inputs, tmp_path, capsys, monkeypatch
+):
+    checkpoint, root, _ = inputs
+    _failing_on(monkeypatch, set(range(FRAMES)), FrameFailure("non-finite motion"))
+    out = tmp_path / "out"
+    argv = ["run", "--checkpoint", str(checkpoint), "--bag", str(root), "--sequence", "00"]
+    assert main([*argv, "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert "ATE" not in captured.out
+    err = [line for line in captured.err.splitlines() if "error:" in line]  # not tqdm's
+    assert len(err) == 1 and f"{root}: the odometer failed on all {FRAMES} frames" in err[0]
+    assert not out.exists()

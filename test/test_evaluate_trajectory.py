@@ -305,7 +305,7 @@ def test_alignment_needs_enough_positions():
 def test_malformed_result_line_names_file_and_line(tmp_path):
     gt = _write(tmp_path / "gt.txt", _winding_drive(20))
     bad = tmp_path / "bad.txt"
-    bad.write_text(" ".join(["0"] * 12) + "\n" + "1 2 3\n")
+    bad.write_text("1 0 0 0 0 1 0 0 0 0 1 0\n1 2 3\n")
     with pytest.raises(PoseFileError, match=r"bad\.txt:2:"):
         evaluate_sequence(gt, bad)
 

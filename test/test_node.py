@@ -1,10 +1,14 @@
 """vo_node in this process, fed and recorded over DDS (a domain of its own)."""
 
+import math
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 from vo_testkit import (
@@ -16,13 +20,14 @@ from vo_testkit import (
     StereoDriver,
     isolate_ros,
     make_checkpoint,
+    poison_model,
     stereo_messages,
     texture_frames,
     tiny_model,
     wait_until,
 )
 
-from sganvo_ros.node import VoNode, main
+from sganvo_ros.node import NodeSettings, VoNode, main
 from sganvo_ros.odometer import Odometer, OdometerConfig
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros_conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
@@ -80,6 +85,35 @@ def send_and_wait(driver, recorder, frame_indices, stamps=None, **kwargs):
         stamp = START_NS + i * PERIOD_NS if stamps is None else stamps[n]
         driver.send(*FRAMES[i], stamp, **kwargs)
         wait_until(lambda b=before: recorder.count("odom") > b, WAIT, f"odometry of frame {i}")
+
+
+def send_and_wait_handled(node, driver, frame_indices):
+    """Send frames one at a time, each after the node processed it or counted it as failed."""
+    for i in frame_indices:
+        status = node.status()
+        before = status["processed"] + status["failed_frames"]
+        driver.send(*FRAMES[i], START_NS + i * PERIOD_NS)
+
+        def handled(b=before):
+            status = node.status()
+            return status["processed"] + status["failed_frames"] > b
+
+        wait_until(handled, WAIT, f"vo_node to handle frame {i}")
+
+
+def frames_accounted_for(status):
+    """Pairs processed, failed or dropped by the worker: every pair ends in one of them."""
+    return sum(
+        status[k]
+        for k in (
+            "processed",
+            "failed_frames",
+            "dropped_busy",
+            "dropped_no_camera_info",
+            "dropped_duplicate_stamp",
+            "dropped_reset",
+        )
+    )
 
 
 def offline_base_poses(indices, reset_every=-1):
@@ -160,6 +194,99 @@ def test_reset_service_and_a_stamp_going_back_restart_the_trajectory(rig):
     )
     counters = node.status()
     assert counters["resets_service"] == 1 and counters["resets_stamp_backwards"] == 1
+
+
+def test_a_reset_counts_the_pair_it_drops(rig):
+    """Every pair is processed or counted: the one waiting at a reset is ``dropped_reset``."""
+    node, driver, recorder, harness, _ = rig()
+    step, entered, release = node.odometer.step, threading.Event(), threading.Event()
+
+    def held_step(*args, **kwargs):  # frame 0 stays in the network until released
+        entered.set()
+        release.wait(WAIT)
+        return step(*args, **kwargs)
+
+    node.odometer.step = held_step
+    client = harness.create_client(Trigger, "/vo_node/reset")
+    assert client.wait_for_service(timeout_sec=WAIT)
+    driver.send(*FRAMES[0], START_NS)
+    wait_until(entered.is_set, WAIT, "the worker to take frame 0")
+    driver.send(*FRAMES[1], START_NS + PERIOD_NS)
+    wait_until(lambda: node.status()["pairs"] == 2, WAIT, "frame 1 to wait in the mailbox")
+    future = client.call_async(Trigger.Request())
+    time.sleep(0.3)  # the reset reaches the node and waits for frame 0 to leave the network
+    release.set()
+    wait_until(future.done, WAIT, "the reset service")
+    wait_until(lambda: frames_accounted_for(node.status()) == 2, WAIT, "frames 0 and 1")
+    before = node.status()["processed"]
+    wait_until(lambda: recorder.count("odom") == before, WAIT, "the odometry before the reset")
+    send_and_wait(driver, recorder, [2, 3])
+    # a frame is counted just after it is published
+    wait_until(lambda: node.status()["processed"] == before + 2, WAIT, "frames 2 and 3")
+    status = node.status()
+    assert status["pairs"] == frames_accounted_for(status) == 4, status
+    assert status["processed"] + status["dropped_reset"] == 4, status
+    np.testing.assert_allclose(
+        [pose_to_matrix(m.pose.pose) for m in recorder.get("odom")[-2:]],
+        offline_base_poses([2, 3]),
+        atol=1e-9,
+    )
+
+
+def test_a_failed_frame_publishes_nothing_and_is_counted(rig, tmp_path):
+    node, driver, recorder, _, _ = rig(trajectory_file=str(tmp_path / "trajectory.txt"))
+    poison_model(node.odometer.model, on_call=2)
+    send_and_wait_handled(node, driver, range(5))
+    wait_until(lambda: recorder.count("depth") == 4, WAIT, "depth of the good frames")
+    odometry = recorder.get("odom")
+    assert [stamp_to_ns(m.header.stamp) for m in odometry] == [
+        START_NS + i * PERIOD_NS for i in (0, 1, 3, 4)
+    ]
+    poses = np.stack([pose_to_matrix(m.pose.pose) for m in odometry])
+    assert all(np.isfinite(np.asarray(m.pose.covariance)).all() for m in odometry)
+    # the frame after the failure goes on from the held pose, as if frame 2 never came
+    np.testing.assert_allclose(poses, offline_base_poses([0, 1, 3, 4]), atol=1e-9)
+    path = recorder.get("path")[-1]
+    assert np.isfinite([pose_to_matrix(p.pose) for p in path.poses]).all()
+    assert len(path.poses) == 4
+    depths = [np.frombuffer(bytes(m.data), np.float32) for m in recorder.get("depth")]
+    assert all(np.isfinite(d).all() for d in depths)
+
+    wait_until(
+        lambda: recorder.latest_status().get("failed_frames") == "1", WAIT, "the failure in status"
+    )
+    level = recorder.get("status")[-1].status[0].level
+    assert level == DiagnosticStatus.WARN
+    status = node.status()
+    assert status["processed"] == 4 and status["internal_errors"] == 0
+    assert status["pairs"] == frames_accounted_for(status) == 5
+
+    node.close()
+    frames, _ = read_poses(tmp_path / "trajectory.txt")
+    assert list(frames) == [0, 1, 3, 4]
+
+
+def test_a_camera_info_out_of_range_is_refused_and_the_last_good_one_kept(rig):
+    node, driver, recorder, _, _ = rig()
+    send_and_wait(driver, recorder, range(3))
+    _, _, left_info, right_info = stereo_messages(*FRAMES[3], START_NS + 3 * PERIOD_NS)
+    k = list(left_info.k)
+    k[0] = 1e300  # finite in float64, inf in the network's float32
+    left_info.k = k
+    p = list(right_info.p)
+    p[3] = -1e-300  # a baseline of 1e-302 m
+    right_info.p = p
+    driver.left_info.publish(left_info)
+    driver.right_info.publish(right_info)
+    wait_until(lambda: node.status()["bad_calibration"] == 2, WAIT, "both CameraInfos refused")
+    send_and_wait(driver, recorder, [3, 4], with_info=False)
+    np.testing.assert_allclose(
+        [pose_to_matrix(m.pose.pose) for m in recorder.get("odom")],
+        offline_base_poses(range(5)),
+        atol=1e-9,
+    )
+    status = node.status()
+    assert status["internal_errors"] == status["failed_frames"] == 0
 
 
 def test_pairs_wait_for_camera_info(rig):
@@ -352,6 +479,60 @@ def test_bad_parameters_are_one_error_line(checkpoint, capfd, parameter, words):
     assert main(args) == 2
     lines = [line for line in capfd.readouterr().err.splitlines() if line.strip()]
     assert len(lines) == 1 and words in lines[0], lines
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("status_period", math.inf),
+        ("log_period", math.nan),
+        ("pairing_tolerance", math.inf),
+        ("left_image_topic", "two words"),
+        ("right_camera_info_topic", ""),
+        ("fallback_intrinsics", [-1.0, 100.0, 80.0, 24.0]),
+        ("fallback_intrinsics", [math.nan, 100.0, 80.0, 24.0]),
+        ("fallback_intrinsics", [0.0, 0.0, 0.0, 1.0]),
+        ("fallback_intrinsics", [100.0, 100.0, -1.0, 24.0]),
+        ("fallback_baseline", 1e-300),
+        ("fallback_baseline", math.inf),
+        ("base_to_camera_translation", [0.0, math.nan, 0.0]),
+    ],
+)
+def test_invalid_settings_name_the_parameter(name, value):
+    with pytest.raises(ValueError, match=f"invalid vo_node parameter\\(s\\): {name}="):
+        NodeSettings(**{name: value})
+
+
+def test_fallback_intrinsics_are_unset_only_when_all_four_are_zero():
+    assert NodeSettings().fallback_k is None
+    k = NodeSettings(fallback_intrinsics=[100.0, 90.0, 0.0, 0.0]).fallback_k
+    np.testing.assert_array_equal(k, [[100.0, 0.0, 0.0], [0.0, 90.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_unknown_parameters_are_named_with_the_closest_real_one(checkpoint, tmp_path, capfd):
+    import yaml
+
+    parameters = {"checkpoint": str(checkpoint), "staus_period": 0.5, "zzz_unheard_of": 1}
+    params_file = tmp_path / "vo_node.yaml"
+    params_file.write_text(yaml.safe_dump({"/**": {"ros__parameters": parameters}}))
+    spinner = Spinner()
+    threads = torch.get_num_threads()
+    try:
+        node = spinner.add(
+            VoNode(
+                context=spinner.context, cli_args=["--ros-args", "--params-file", str(params_file)]
+            )
+        )
+        assert node.settings.status_period == 1.0  # the misspelt value is not taken
+    finally:
+        spinner.close()
+        torch.set_num_threads(threads)
+    warnings = [
+        line for line in capfd.readouterr().err.splitlines() if "unknown parameter" in line
+    ]
+    assert len(warnings) == 2, warnings
+    assert "unknown parameter staus_period is ignored; did you mean status_period?" in warnings[0]
+    assert warnings[1].endswith("unknown parameter zzz_unheard_of is ignored")
 
 
 def test_integer_yaml_values_are_accepted_for_floats(rig):

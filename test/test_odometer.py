@@ -9,6 +9,7 @@ from vo_testkit import (
     START_NS,
     TINY_CONFIG,
     make_checkpoint,
+    poison_model,
     synthetic_drive,
     texture_frames,
     tiny_model,
@@ -16,7 +17,13 @@ from vo_testkit import (
 
 from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.kitti import KittiSequence
-from sganvo_ros.odometer import Odometer, OdometerConfig, OdometerInputError, stereo_residual
+from sganvo_ros.odometer import (
+    FrameFailure,
+    Odometer,
+    OdometerConfig,
+    OdometerInputError,
+    stereo_residual,
+)
 
 FRAMES = texture_frames(10)
 
@@ -229,3 +236,35 @@ def test_stereo_residual_vanishes_for_the_true_disparity():
     assert stereo_residual(left, right, disparity) < 1e-5
     assert stereo_residual(left, right, torch.zeros_like(disparity)) > 0.01
     assert stereo_residual(left, right, 2 * disparity) > 0.01
+
+
+def test_a_non_finite_frame_fails_and_leaves_the_odometer_as_it_was():
+    clean, poisoned = Odometer(tiny_model()), Odometer(tiny_model())
+    poison_model(poisoned.model, on_call=3)
+    expected = _run(clean, FRAMES[:3])
+    assert all(
+        np.array_equal(a.t_odom_cam, b.t_odom_cam)
+        for a, b in zip(expected, _run(poisoned, FRAMES[:3]), strict=True)
+    )
+    with pytest.raises(FrameFailure, match="non-finite"):
+        poisoned.step(*FRAMES[3], INTRINSICS, START_NS + 3 * PERIOD_NS, BASELINE)
+    assert poisoned.failed_frames == 1 and poisoned.last_stamp_ns == START_NS + 2 * PERIOD_NS
+    # The frame after the failure continues from the held pose, exactly as a clean odometer
+    # that never saw the failed frame.
+    clean_next = clean.step(*FRAMES[4], INTRINSICS, START_NS + 4 * PERIOD_NS, BASELINE)
+    poisoned_next = poisoned.step(*FRAMES[4], INTRINSICS, START_NS + 4 * PERIOD_NS, BASELINE)
+    np.testing.assert_array_equal(poisoned_next.t_odom_cam, clean_next.t_odom_cam)
+    assert poisoned_next.index == clean_next.index == 3
+    assert np.isfinite(poisoned_next.pose_covariance).all()
+
+
+def test_nan_weights_never_give_a_pose():
+    model = tiny_model()
+    with torch.no_grad():
+        for parameter in model.parameters():
+            parameter.fill_(float("nan"))
+    odometer = Odometer(model)
+    for i, (left, right) in enumerate(FRAMES[:3]):
+        with pytest.raises(FrameFailure):
+            odometer.step(left, right, INTRINSICS, START_NS + i * PERIOD_NS, BASELINE)
+    assert odometer.failed_frames == 3 and odometer.last_stamp_ns is None

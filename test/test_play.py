@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 import pytest
 import rclpy
@@ -12,10 +13,18 @@ from rclpy.qos import QoSProfile
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
-from vo_testkit import PERIOD_NS, START_NS, Spinner, isolate_ros, wait_until, write_texture_bag
+from vo_testkit import (
+    PERIOD_NS,
+    START_NS,
+    Spinner,
+    damaged_bag,
+    isolate_ros,
+    wait_until,
+    write_texture_bag,
+)
 
 from sganvo_ros.data.topics import StereoTopics
-from sganvo_ros.play import main, message_class
+from sganvo_ros.play import Player, main, message_class
 
 pytestmark = pytest.mark.ros
 isolate_ros()
@@ -105,7 +114,6 @@ def test_loop_replays_until_interrupted(bag, listener):
     [
         (["{missing}"], "no such bag"),
         (["{bag}", "--topics", "/nope"], "no topic(s) /nope in the bag"),
-        (["{bag}", "--rate", "0"], "--rate must be > 0"),
         (["{not_a_bag}"], "not a readable rosbag2"),
     ],
 )
@@ -115,3 +123,32 @@ def test_bad_input_is_one_error_line(bag, tmp_path, capsys, args, words):
     assert main([a.format(**paths) for a in args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and words in err[0]
+
+
+def test_a_bag_damaged_mid_way_stops_with_an_error_after_delivering_what_came_before(
+    tmp_path, listener, capsys
+):
+    spinner, node = listener
+    bag = damaged_bag(tmp_path / "damaged")
+    topic = StereoTopics().left_image
+    images = []
+    node.create_subscription(Image, topic, images.append, QoSProfile(depth=100))
+    argv = [str(bag), "--rate", "50", "--topics", topic, "--wait-for-subscribers", "20"]
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {bag}: record ")
+    readable = int(err[0].split("record ")[1].split()[0])
+    assert 0 < readable < 25  # the first chunk played, the second is damaged
+    wait_until(lambda: len(images) == readable, 20, "the images before the damage")
+
+
+def test_a_very_slow_rate_waits_in_slices_not_one_overflowing_sleep(bag, listener):
+    """``--rate 1e-12`` puts the next message 3 000 years away: beyond ``time.sleep``."""
+    spinner, node = listener
+    player = Player(node, bag, rate=1e-12)
+    checks = iter([True, True, False])
+    player.node = SimpleNamespace(context=SimpleNamespace(ok=lambda: next(checks)))
+    start = time.monotonic()
+    player._wait_until(start + PERIOD_NS * 1e-9 / player.rate, 0)  # returns on shutdown
+    assert time.monotonic() - start < 1.0

@@ -137,9 +137,13 @@ def test_array_to_image_refuses_wrong_shapes():
         array_to_image(np.zeros((2, 2), np.uint8), "nv12", HEADER)
 
 
-def _camera_info(fx=700.0, tx=0.0, width=1241, height=376):
+def _camera_info(fx=700.0, tx=0.0, width=1241, height=376, **k_entries):
+    """Build a CameraInfo; ``k_entries`` (``k0`` .. ``k8``) override entries of ``K``."""
     info = CameraInfo(width=width, height=height)
-    info.k = [fx, 0.0, 600.0, 0.0, fx, 180.0, 0.0, 0.0, 1.0]
+    k = [fx, 0.0, 600.0, 0.0, fx, 180.0, 0.0, 0.0, 1.0]
+    for key, value in k_entries.items():
+        k[int(key[1:])] = value
+    info.k = k
     info.p = [fx, 0.0, 600.0, tx, 0.0, fx, 180.0, 0.0, 0.0, 0.0, 1.0, 0.0]
     return info
 
@@ -158,17 +162,45 @@ def test_camera_info_gives_k_and_baseline():
         (_camera_info(fx=0.0), "invalid K"),
         (_camera_info(fx=math.nan), "invalid K"),
         (_camera_info(width=0), "zero image size"),
+        # finite in float64, but inf or 0 in the network's float32
+        (_camera_info(fx=1e300), "invalid K"),
+        (_camera_info(k4=1e-300), "invalid K"),
+        (_camera_info(k1=1e300), "invalid K"),
+        (_camera_info(k6=1e300), "invalid K"),
+        (_camera_info(k8=2.0), "invalid K"),
+        (_camera_info(k2=1241.5), "principal point"),
+        (_camera_info(k5=-1.0), "principal point"),
+        (_camera_info(k5=math.nan), "principal point"),
     ],
 )
 def test_bad_camera_info_is_rejected(info, words):
     with pytest.raises(MessageError, match=words) as error:
         camera_info_intrinsics(info, "/info")
     assert error.value.reason == "calibration"
+    assert str(error.value).startswith("/info: ")
 
 
-def test_camera_info_without_baseline_is_rejected():
-    with pytest.raises(MessageError, match="no right-camera baseline"):
-        camera_info_baseline(_camera_info(tx=0.0), "/right/info")
+def test_a_principal_point_on_the_image_border_is_accepted():
+    assert camera_info_intrinsics(_camera_info(k2=1241.0, k5=0.0))[0, 2] == 1241.0
+
+
+@pytest.mark.parametrize(
+    ("info", "words"),
+    [
+        (_camera_info(tx=0.0), "no right-camera baseline"),
+        (_camera_info(tx=700.0 * 0.54), "no right-camera baseline"),
+        (_camera_info(tx=math.nan), "no right-camera baseline"),
+        (_camera_info(tx=-1e300), "baseline of 1.42857e\\+297 m"),
+        (_camera_info(tx=-1e-300), "baseline of 1.42857e-303 m"),
+        (_camera_info(tx=-math.inf), "baseline of inf m"),
+        (_camera_info(fx=1e300, tx=-1e300 * 0.54), "P\\[0,0\\]=1e\\+300 is no focal length"),
+    ],
+)
+def test_a_right_camera_info_without_a_plausible_baseline_is_rejected(info, words):
+    with pytest.raises(MessageError, match=words) as error:
+        camera_info_baseline(info, "/right/info")
+    assert error.value.reason == "calibration"
+    assert str(error.value).startswith("/right/info: P[0,")
 
 
 def test_network_camera_info_carries_k_in_k_and_p():

@@ -67,9 +67,6 @@ def test_mailbox_keeps_the_latest_and_counts_drops():
     assert box.get(timeout=0) == 3
     assert box.get(timeout=0) is None
     assert box.dropped == 2
-    box.put(4)
-    assert box.clear() is True and box.get(timeout=0) is None
-    assert box.dropped == 2
 
 
 def test_mailbox_wakes_a_blocked_reader():

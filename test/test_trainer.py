@@ -303,3 +303,22 @@ def test_a_fresh_run_never_overwrites_another(drives, tmp_path, capsys):
     Trainer(config, overwrite=True).run()
     steps = [s for s, _ in read_scalars(out / "scalars.csv")["train/g_total"]]
     assert steps == sorted(set(steps))  # one run's log, not two appended
+
+
+def test_validation_counts_failed_frames_and_never_makes_them_best(drives, tmp_path):
+    trainer = Trainer(_config(drives, tmp_path / "run"))
+    clean = trainer.validator.evaluate(trainer.model)
+    assert clean["network/failed_frames"] == clean["odometer/failed_frames"] == 0
+    with torch.no_grad():
+        for parameter in trainer.model.pose_net.parameters():
+            parameter.fill_(float("nan"))
+    poisoned = trainer.validator.evaluate(trainer.model)
+    # Every frame but the first (which has no motion to estimate) fails.
+    assert poisoned["network/failed_frames"] == poisoned["odometer/failed_frames"] == 11
+    assert all(math.isfinite(v) for v in poisoned.values())
+    # A fresh trainer (NaN weights are not trained on) whose validation had one failure.
+    trainer = Trainer(_config(drives, tmp_path / "fresh"))
+    trainer.validator.evaluate = lambda model: {**clean, "network/failed_frames": 1.0}
+    result = trainer.run(stop_at_iteration=2)
+    assert result.best_checkpoint is None and not (tmp_path / "fresh" / "best.pt").exists()
+    assert result.last_checkpoint is not None

@@ -7,6 +7,7 @@ process and localhost-only discovery, so parallel runs and other machines never 
 from __future__ import annotations
 
 import os
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -48,6 +49,20 @@ def tiny_model(seed: int = 0) -> SGANVO:
 def make_checkpoint(path: Path, seed: int = 0) -> Path:
     save_checkpoint(path, TINY_CONFIG, tiny_model(seed).state_dict())
     return path
+
+
+def poison_model(model: SGANVO, on_call: int) -> None:
+    """Make the ``on_call``-th ``model.step`` (from 0) return a NaN motion, as bad weights do."""
+    step, calls = model.step, {"n": 0}
+
+    def poisoned(*args, **kwargs):
+        out, state = step(*args, **kwargs)
+        calls["n"] += 1
+        if calls["n"] - 1 == on_call:
+            out.t_prev_cur.fill_(float("nan"))
+        return out, state
+
+    model.step = poisoned
 
 
 def texture_frames(count: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -266,3 +281,24 @@ def synthetic_bag(path: Path, count: int, seed: int = 0) -> Path:
     root = synthetic_drive(path.with_name(path.name + "_kitti"), count, seed)
     convert(root, "00", path)
     return path
+
+
+MCAP_CHUNK = 0x06
+MCAP_CHUNK_CRC_OFFSET = 9 + 24  # opcode, length, start and end time, uncompressed size
+
+
+def damaged_bag(path: Path, frames: int = 25) -> Path:
+    """Write an MCAP bag of two chunks whose second fails its checksum: damaged mid-way."""
+    bag = write_texture_bag(path, frames)
+    file = bag / f"{bag.name}.mcap"
+    data = bytearray(file.read_bytes())
+    chunks, position = [], 8
+    while position < len(data) - 8:
+        (length,) = struct.unpack_from("<Q", data, position + 1)
+        if data[position] == MCAP_CHUNK:
+            chunks.append(position)
+        position += 9 + length
+    assert len(chunks) >= 2, "the bag must span two chunks to be damaged part-way"
+    struct.pack_into("<I", data, chunks[1] + MCAP_CHUNK_CRC_OFFSET, 0xDEADBEEF)
+    file.write_bytes(bytes(data))
+    return bag

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +27,10 @@ import numpy as np
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 MIRROR = np.diag([-1.0, 1.0, 1.0, 1.0])
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,27 @@ class AugmentConfig:
     rotation_probability: float = 0.5
     max_rotation_deg: float = 1.0
     swap_probability: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"enabled must be true or false, got {self.enabled!r}")
+        for name in ("jitter_probability", "rotation_probability", "swap_probability"):
+            value = getattr(self, name)
+            if not (_is_number(value) and 0 <= value <= 1):
+                raise ValueError(f"{name} must be a probability from 0 to 1, got {value!r}")
+        for name in ("gamma", "brightness", "colour"):
+            value = getattr(self, name)
+            if not (
+                isinstance(value, tuple | list)
+                and len(value) == 2
+                and all(_is_number(v) for v in value)
+                and 0 < value[0] <= value[1]
+            ):
+                raise ValueError(f"{name} must be [low, high] with 0 < low <= high, got {value!r}")
+        if not (_is_number(self.max_rotation_deg) and self.max_rotation_deg >= 0):
+            raise ValueError(
+                f"max_rotation_deg must be a finite number >= 0, got {self.max_rotation_deg!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)

@@ -1,10 +1,13 @@
 """Training windows from stereo bags: N consecutive frames at network size, as tensors.
 
 Frames stream from the bags one at a time; only the current window (and an optional shuffle
-buffer) is held, so memory does not depend on the bags' length. Windows never span two bags
-or a gap in time. Window ``k`` (counted over all bags in order) goes to shard
-``k mod (world_size * num_workers)``, so DDP ranks and DataLoader workers get disjoint windows,
-and its augmentation is drawn from ``(seed, epoch, k)``, so it does not depend on the split.
+buffer) is held, so memory does not depend on the bags' length. Windows never span two bags,
+a gap in time or a stamp that goes backwards, and never hold a frame whose geometry the
+odometer refuses (a right image of another size than the left, unusable calibration): such
+frames are skipped with a counted warning. Window ``k`` (counted over all bags in order) goes
+to shard ``k mod (world_size * num_workers)``, so DDP ranks and DataLoader workers get disjoint
+windows, and its augmentation is drawn from ``(seed, epoch, k)``, so it does not depend on the
+split.
 
 Each window is a dict of tensors:
 
@@ -19,6 +22,7 @@ Each window is a dict of tensors:
 from __future__ import annotations
 
 import logging
+import math
 from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -32,6 +36,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 
 from sganvo_ros.data.augment import AugmentConfig, Window, augment_window
 from sganvo_ros.data.bag_reader import DEFAULT_TOLERANCE_S, StereoBagReader
+from sganvo_ros.data.counted_warning import CountedWarning
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.frame import StereoFrame
 from sganvo_ros.data.topics import StereoTopics
@@ -58,6 +63,10 @@ class WindowConfig:
             raise ValueError(f"window ({self.window}) and stride ({self.stride}) must be >= 1")
         if self.width < 8 or self.height < 8:
             raise ValueError(f"network size {self.width}x{self.height} is too small")
+        if not 0 <= self.tolerance_s < math.inf:
+            raise ValueError(f"tolerance_s must be a finite number >= 0, got {self.tolerance_s}")
+        if not 0 < self.max_gap_s < math.inf:
+            raise ValueError(f"max_gap_s must be a finite number > 0, got {self.max_gap_s}")
 
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)
@@ -67,6 +76,26 @@ class WindowConfig:
         return from_plain_dict(
             cls, values, nested={"topics": StereoTopics, "augment": AugmentConfig}
         )
+
+
+def _size(image: np.ndarray) -> str:
+    return f"{image.shape[1]}x{image.shape[0]}"
+
+
+def unusable_geometry(frame: StereoFrame) -> str | None:
+    """Say why the odometer would refuse ``frame``'s geometry; None when it is usable.
+
+    A right image of another size than the left one would be stretched to the network size;
+    intrinsics or a baseline that are not finite and positive give NaN losses.
+    """
+    if frame.right.shape != frame.left.shape:
+        return f"its left image is {_size(frame.left)} and its right image {_size(frame.right)}"
+    k = frame.intrinsics
+    if not (np.isfinite(k).all() and k[0, 0] > 0 and k[1, 1] > 0):
+        return f"its intrinsics are not finite with fx, fy > 0: {k.tolist()}"
+    if not 0 < frame.baseline < math.inf:
+        return f"its baseline {frame.baseline} m is not a finite number > 0"
+    return None
 
 
 def resize_frame(frame: StereoFrame, width: int, height: int) -> tuple[np.ndarray, ...]:
@@ -122,15 +151,36 @@ class StereoWindowDataset(IterableDataset):
         return self.rank * workers + worker_id, self.world_size * workers
 
     def _frame_windows(self, bag: Path) -> Iterator[list[StereoFrame]]:
-        """Yield every window of consecutive frames of one bag (stride applied)."""
+        """Yield every window of consecutive frames of one bag (stride applied).
+
+        The geometry ``sganvo-eval run`` refuses never enters a window: a frame of
+        :func:`unusable_geometry` is skipped, and a stamp that does not follow the previous
+        frame's starts a new run of windows, as a gap over ``max_gap_s`` does. Both are
+        counted in throttled warnings.
+        """
         size, stride = self.config.window, self.config.stride
         max_gap_ns = int(self.config.max_gap_s * 1e9)
+        skipped = CountedWarning(LOG)
+        backwards = CountedWarning(LOG)
         recent: deque[StereoFrame] = deque(maxlen=size)
         since_break = 0
+        previous_ns: int | None = None
         for frame in self._reader(bag):
-            if recent and frame.stamp_ns - recent[-1].stamp_ns > max_gap_ns:
+            problem = unusable_geometry(frame)
+            if problem is not None:
+                skipped(f"{bag}: skipped frame {frame.index} at {frame.stamp_ns} ns: {problem}")
                 recent.clear()
                 since_break = 0
+                continue
+            if previous_ns is not None and frame.stamp_ns <= previous_ns:
+                backwards(
+                    f"{bag}: frame {frame.index} at {frame.stamp_ns} ns does not follow the "
+                    f"previous frame at {previous_ns} ns; windows start again from it"
+                )
+            if previous_ns is None or not 0 < frame.stamp_ns - previous_ns <= max_gap_ns:
+                recent.clear()
+                since_break = 0
+            previous_ns = frame.stamp_ns
             recent.append(frame)
             since_break += 1
             if len(recent) == size and (since_break - size) % stride == 0:

@@ -2,12 +2,16 @@
 
 ``poses/XX.txt`` is optional (sequences 11-21 have none) and so is ``depth_2/`` (only the
 synthetic drives carry it). Left and right images are paired by file number; a number present
-on one side only is dropped and counted in the log.
+on one side only is dropped and counted in the log. What no rig can have is refused as it is
+read, naming the file and line: a ``calib.txt`` value that is not finite, a focal length that
+is not positive or a baseline that is not, a time that is not finite or does not increase,
+and an image whose size differs from the sequence's.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,26 +66,63 @@ class KittiCalibration:
         return baseline_from_projection(self.right_projection)
 
 
+def read_text(path: Path) -> str:
+    """Return a small input file's text; unreadable or non-UTF-8 bytes raise a DataError."""
+    try:
+        return path.read_bytes().decode("utf-8")
+    except OSError as err:
+        raise DataError(f"{path}: cannot read ({err.strerror})") from None
+    except UnicodeDecodeError as err:
+        raise DataError(f"{path}: not UTF-8 text (byte {err.start})") from None
+
+
+def _check_projection(path: Path, number: int, key: str, matrix: np.ndarray) -> None:
+    """Refuse a ``P`` no camera has: zero or negative focal lengths."""
+    if not (matrix[0, 0] > 0 and matrix[1, 1] > 0):
+        raise DataError(
+            f"{path}:{number}: {key} has fx = {matrix[0, 0]:g} and fy = {matrix[1, 1]:g}; "
+            "both must be > 0"
+        )
+
+
 def read_calibration(path: Path) -> KittiCalibration:
-    """Parse ``calib.txt``; only P2 and P3 are required."""
+    """Parse ``calib.txt``; only P2 and P3 are required, and every value must be usable.
+
+    Each line is ``KEY: 12 finite numbers``; every ``P`` needs positive focal lengths, and
+    P3 must sit to the right of P2 (a positive baseline). Errors name the file and line.
+    """
     if not path.is_file():
         raise DataError(f"{path.parent}: KITTI sequence folder has no calib.txt")
     matrices: dict[str, np.ndarray] = {}
-    for number, line in enumerate(path.read_text().splitlines(), start=1):
+    lines: dict[str, int] = {}
+    for number, line in enumerate(read_text(path).splitlines(), start=1):
         if not line.strip():
             continue
         key, _, rest = line.partition(":")
+        key = key.strip()
         try:
             values = np.array([float(v) for v in rest.split()], dtype=np.float64)
         except ValueError:
             raise DataError(f"{path}:{number}: not a number in {line.strip()!r}") from None
         if values.size != 12:
-            raise DataError(f"{path}:{number}: {key.strip()} has {values.size} numbers, not 12")
-        matrices[key.strip()] = values.reshape(3, 4)
+            raise DataError(f"{path}:{number}: {key} has {values.size} numbers, not 12")
+        if not np.isfinite(values).all():
+            raise DataError(f"{path}:{number}: {key} has a value that is not finite")
+        matrix = values.reshape(3, 4)
+        if key.startswith("P"):
+            _check_projection(path, number, key, matrix)
+        matrices[key] = matrix
+        lines[key] = number
     missing = [key for key in ("P2", "P3") if key not in matrices]
     if missing:
         raise DataError(f"{path}: missing {', '.join(missing)}")
-    return KittiCalibration(p2=matrices["P2"], p3=matrices["P3"])
+    calibration = KittiCalibration(p2=matrices["P2"], p3=matrices["P3"])
+    if not calibration.baseline > 0:
+        raise DataError(
+            f"{path}:{lines['P3']}: P3 gives a stereo baseline of {calibration.baseline:g} m; "
+            "it needs P3[0,3] - P2[0,3] = -fx * baseline < 0 (the right camera right of the left)"
+        )
+    return calibration
 
 
 def write_calibration(path: Path, matrices: dict[str, np.ndarray]) -> None:
@@ -113,13 +154,28 @@ def write_rgb(path: Path, image: np.ndarray) -> None:
 
 
 def read_times(path: Path) -> np.ndarray:
-    """Read ``times.txt`` (seconds, one a line)."""
+    """Read ``times.txt``: seconds, one a line, finite, non-negative and increasing."""
     if not path.is_file():
         raise DataError(f"{path.parent}: KITTI sequence folder has no times.txt")
-    try:
-        return np.array([float(v) for v in path.read_text().split()], dtype=np.float64)
-    except ValueError:
-        raise DataError(f"{path}: times must be numbers, one a line") from None
+    times: list[float] = []
+    for number, line in enumerate(read_text(path).splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            seconds = float(line)
+        except ValueError:
+            raise DataError(
+                f"{path}:{number}: not a time in {line.strip()!r} (seconds, one a line)"
+            ) from None
+        if not 0 <= seconds < math.inf:
+            raise DataError(f"{path}:{number}: time {seconds} s is not a finite time >= 0")
+        if times and seconds <= times[-1]:
+            raise DataError(
+                f"{path}:{number}: time {seconds} s does not follow the previous {times[-1]} s; "
+                "times must increase"
+            )
+        times.append(seconds)
+    return np.array(times, dtype=np.float64)
 
 
 def seconds_to_ns(seconds: float) -> int:
@@ -163,6 +219,7 @@ class KittiSequence:
             raise DataError(f"{self.folder}: no stereo pairs in image_2/ and image_3/")
         self._left = left
         self._right = right
+        self._first_image: tuple[Path, tuple[int, int]] | None = None
         if self.numbers[-1] >= len(self.times):
             raise DataError(
                 f"{self.folder / 'times.txt'}: {len(self.times)} times, "
@@ -192,11 +249,27 @@ class KittiSequence:
         path = self.folder / "depth_2" / f"{self.numbers[position]:06d}.png"
         return read_depth_png(path) if path.is_file() else None
 
+    def _check_size(self, path: Path, image: np.ndarray) -> None:
+        """Refuse an image whose size is not the sequence's (the first image read)."""
+        if self._first_image is None:
+            self._first_image = (path, image.shape[:2])
+            return
+        first, (height, width) = self._first_image
+        if image.shape[:2] != (height, width):
+            raise DataError(
+                f"{path}: {image.shape[1]}x{image.shape[0]} pixels, but "
+                f"{first.parent.name}/{first.name} has "
+                f"{width}x{height}; all images of a sequence must have one size"
+            )
+
     def frame(self, position: int) -> StereoFrame:
         number = self.numbers[position]
+        left, right = read_rgb(self._left[number]), read_rgb(self._right[number])
+        self._check_size(self._left[number], left)
+        self._check_size(self._right[number], right)
         return StereoFrame(
-            left=read_rgb(self._left[number]),
-            right=read_rgb(self._right[number]),
+            left=left,
+            right=right,
             intrinsics=self.calibration.left_intrinsics,
             baseline=self.calibration.baseline,
             stamp_ns=seconds_to_ns(self.times[number]),

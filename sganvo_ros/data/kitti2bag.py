@@ -21,6 +21,7 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.rosbag2.errors import WriterError
 from tqdm import tqdm
 
+from sganvo_ros.arguments import non_negative_float
 from sganvo_ros.data import ros_messages as msgs
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.frame import StereoFrame
@@ -31,6 +32,8 @@ LOG = logging.getLogger(__name__)
 
 JAZZY_BAG_VERSION = 9
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+# builtin_interfaces/Time holds whole seconds in an int32.
+STAMP_LIMIT_S = 2**31
 
 
 def write_stereo_bag(
@@ -47,7 +50,8 @@ def write_stereo_bag(
     ``right_projection`` is the right camera's rectified ``P`` relative to the left
     (``P[0,3] = -fx b``); its 3x3 part is the right ``K``. The left ``K`` and ``P = [K|0]``
     come from each frame. ``with_ground_truth`` adds the odometry topic (frames then need
-    ``gt_pose``).
+    ``gt_pose``). A failure part-way (a damaged image, an interrupt) removes the partial bag,
+    so no bag is left that looks complete and is not.
     """
     out = Path(out)
     topics = topics or StereoTopics()
@@ -142,6 +146,13 @@ def convert(
 ) -> int:
     """Convert one KITTI sequence; return the number of stereo frames written."""
     kitti = KittiSequence(root, sequence)
+    first_s = kitti.times[kitti.numbers[0]] + start_time_s
+    last_s = kitti.times[kitti.numbers[-1]] + start_time_s
+    if not 0 <= first_s <= last_s < STAMP_LIMIT_S:
+        raise DataError(
+            f"{kitti.folder / 'times.txt'}: stamps from {first_s} to {last_s} s (with start "
+            f"time {start_time_s} s) do not fit a ROS stamp, 0 to {STAMP_LIMIT_S} s"
+        )
     offset_ns = int(round(start_time_s * 1e9))
 
     def shifted() -> Iterable[StereoFrame]:
@@ -170,7 +181,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--storage", choices=sorted(STORAGES), default="mcap")
     parser.add_argument(
         "--start-time",
-        type=float,
+        type=non_negative_float,
         default=0.0,
         metavar="SECONDS",
         help="added to times.txt for the stamps (default 0)",

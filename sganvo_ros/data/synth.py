@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
+import re
+import shutil
 import sys
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from sganvo_ros.arguments import int_in_range
 from sganvo_ros.data.camera_rig import CameraRig, kitti_rig
 from sganvo_ros.data.depth_png import write_depth_png
 from sganvo_ros.data.errors import DataError
@@ -27,13 +31,21 @@ from sganvo_ros.pose_file import PoseFileError, read_poses, write_poses
 LOG = logging.getLogger(__name__)
 
 DEFAULT_RANDOM_FRAMES = 200
+MAX_FRAMES = 1_000_000  # 28 hours at 10 Hz: more is a typo, not a drive
+MAX_SIDE = 4096  # the renderer holds a few float64 images of this size per frame
+SEQUENCE_NAME = re.compile(r"[0-9A-Za-z_-]+")
+STAGED_POSES = "poses.txt"  # the poses file, in the hidden folder until it moves to poses/
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """``"416x128"`` -> ``(416, 128)`` (width x height)."""
+    """``"416x128"`` -> ``(416, 128)`` (width x height), each side 8 to 4096 (argparse type)."""
     width, sep, height = text.lower().partition("x")
     if not sep or not width.isdigit() or not height.isdigit():
-        raise DataError(f"size {text!r} is not WIDTHxHEIGHT, e.g. 416x128")
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 416x128")
+    if not (8 <= int(width) <= MAX_SIDE and 8 <= int(height) <= MAX_SIDE):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: width and height must each be 8 to {MAX_SIDE} pixels"
+        )
     return int(width), int(height)
 
 
@@ -42,6 +54,16 @@ def right_camera_pose(left_pose: np.ndarray, baseline: float) -> np.ndarray:
     right = left_pose.copy()
     right[:3, 3] = left_pose[:3, 3] + baseline * left_pose[:3, 0]
     return right
+
+
+def _check_finite(trajectory: Path, frames: np.ndarray, poses: np.ndarray) -> None:
+    """Refuse a NaN or infinite pose (a pose file's mark of a failed frame): no camera to film."""
+    finite = np.isfinite(poses).all(axis=(1, 2))
+    if not finite.all():
+        frame = int(frames[np.flatnonzero(~finite)[0]])
+        raise DataError(
+            f"{trajectory}: the pose of frame {frame} is not finite; a drive needs every pose"
+        )
 
 
 def make_drive(
@@ -57,7 +79,7 @@ def make_drive(
             raise DataError("--start needs --trajectory")
         return random_drive(frames or DEFAULT_RANDOM_FRAMES, seed, rig.rate_hz)
     try:
-        _, poses = read_poses(trajectory)
+        frames_in_file, poses = read_poses(trajectory)
     except PoseFileError as err:
         raise DataError(str(err)) from None
     if not 0 <= start < len(poses):
@@ -68,9 +90,37 @@ def make_drive(
             f"{trajectory}: has {len(poses)} poses, {frames} frames from {start} asked for"
         )
     poses = poses[start:stop]
+    _check_finite(trajectory, frames_in_file[start:stop], poses)
     if start:
         poses = np.linalg.inv(poses[0]) @ poses
     return trajectory_drive(poses, rig.rate_hz)
+
+
+def _render(
+    folder: Path, sequence: str, drive: Drive, rig: CameraRig, sensor: SensorModel, seed: int
+) -> None:
+    """Write the drive's images, depth, ``calib.txt``, ``times.txt`` and poses into ``folder``."""
+    world = SynthWorld.build(drive.path, seed, rig.camera_height)
+    gains = sensor.exposures(drive.times, seed)
+    for name in ("image_2", "image_3", "depth_2"):
+        (folder / name).mkdir(parents=True)
+    left_p, right_p = rig.projection_matrices()
+    identity = np.hstack([np.eye(3), np.zeros((3, 1))])
+    write_calibration(
+        folder / "calib.txt",
+        {"P0": left_p, "P1": right_p, "P2": left_p, "P3": right_p, "Tr": identity},
+    )
+    (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in drive.times))
+    write_poses(folder / STAGED_POSES, drive.poses)
+    for i, pose in enumerate(tqdm(drive.poses, desc=f"rendering {sequence}", unit="frame")):
+        left, depth = world.render(pose, rig.intrinsics, rig.width, rig.height)
+        right, _ = world.render(
+            right_camera_pose(pose, rig.baseline), rig.intrinsics, rig.width, rig.height
+        )
+        name = f"{i:06d}.png"
+        write_rgb(folder / "image_2" / name, sensor.capture(left, gains[i], seed, i, 0))
+        write_rgb(folder / "image_3" / name, sensor.capture(right, gains[i], seed, i, 1))
+        write_depth_png(folder / "depth_2" / name, depth)
 
 
 def synthesize(
@@ -86,39 +136,35 @@ def synthesize(
     """Render a drive into the KITTI odometry layout under ``out``; return the sequence folder.
 
     ``frames`` defaults to the rest of ``trajectory`` from pose ``start``, or 200 frames of a
-    random drive.
+    random drive. The sequence is rendered into a hidden folder beside its own and renamed
+    into place at the end, so a failure or an interrupt never leaves a sequence that looks
+    complete; a file system error is a :class:`DataError` naming the path.
     """
     out = Path(out)
     sensor = sensor or SensorModel()
+    if not SEQUENCE_NAME.fullmatch(sequence):
+        raise DataError(f"sequence {sequence!r} is not a folder name such as 00")
     folder = out / "sequences" / sequence
-    if folder.exists() and any(folder.iterdir()):
+    if out.exists() and not out.is_dir():
+        raise DataError(f"{out}: exists and is not a folder")
+    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
         raise DataError(f"{folder}: already exists and is not empty")
     if frames is not None and frames < 1:
         raise DataError(f"--frames must be at least 1, got {frames}")
     rig = kitti_rig(*size)
     drive = make_drive(frames, seed, rig, Path(trajectory) if trajectory else None, start)
-    world = SynthWorld.build(drive.path, seed, rig.camera_height)
-    gains = sensor.exposures(drive.times, seed)
-    for name in ("image_2", "image_3", "depth_2"):
-        (folder / name).mkdir(parents=True, exist_ok=True)
-    left_p, right_p = rig.projection_matrices()
-    identity = np.hstack([np.eye(3), np.zeros((3, 1))])
-    write_calibration(
-        folder / "calib.txt",
-        {"P0": left_p, "P1": right_p, "P2": left_p, "P3": right_p, "Tr": identity},
-    )
-    (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in drive.times))
-    write_poses(out / "poses" / f"{sequence}.txt", drive.poses)
-    width, height = size
-    for i, pose in enumerate(tqdm(drive.poses, desc=f"rendering {sequence}", unit="frame")):
-        left, depth = world.render(pose, rig.intrinsics, width, height)
-        right, _ = world.render(
-            right_camera_pose(pose, rig.baseline), rig.intrinsics, width, height
-        )
-        name = f"{i:06d}.png"
-        write_rgb(folder / "image_2" / name, sensor.capture(left, gains[i], seed, i, 0))
-        write_rgb(folder / "image_3" / name, sensor.capture(right, gains[i], seed, i, 1))
-        write_depth_png(folder / "depth_2" / name, depth)
+    staging = folder.with_name(f".{sequence}.partial")
+    shutil.rmtree(staging, ignore_errors=True)  # left by a run that was killed
+    try:
+        _render(staging, sequence, drive, rig, sensor, seed)
+        poses = out / "poses" / f"{sequence}.txt"
+        poses.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(staging / STAGED_POSES, poses)
+        os.replace(staging, folder)
+    except OSError as err:
+        raise DataError(f"{folder}: cannot write the sequence ({err.strerror})") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     LOG.info("wrote %d stereo frames to %s", len(drive.poses), folder)
     return folder
 
@@ -132,18 +178,20 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--sequence", default="00", help="sequence number (default 00)")
     parser.add_argument(
         "--frames",
-        type=int,
+        type=int_in_range(1, MAX_FRAMES),
         default=None,
         help=f"frames to render (default: the whole trajectory, or {DEFAULT_RANDOM_FRAMES})",
     )
-    parser.add_argument("--size", default="416x128", help="WIDTHxHEIGHT (default 416x128)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--size", type=parse_size, default="416x128", help="WIDTHxHEIGHT (default 416x128)"
+    )
+    parser.add_argument("--seed", type=int_in_range(0), default=0)
     parser.add_argument(
         "--trajectory", type=Path, default=None, help="KITTI poses file to drive along"
     )
     parser.add_argument(
         "--start",
-        type=int,
+        type=int_in_range(0),
         default=0,
         help="first pose of --trajectory to drive from (rebased to the origin; default 0)",
     )
@@ -162,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             args.out,
             args.sequence,
             args.frames,
-            parse_size(args.size),
+            args.size,
             args.seed,
             args.trajectory,
             sensor,

@@ -3,6 +3,12 @@
 Each subcommand prints a table to stdout and writes the same numbers as JSON (``--json
 PATH``, ``-`` for stdout instead of the table, and ``DIR/<subcommand>.json`` with
 ``--out DIR``). Subcommands come from ``SUBCOMMANDS``: one line there adds one.
+
+No summary hides a failure: ``odometry`` and ``snippets`` count non-finite result poses
+(left out, never averaged) in a ``non-finite`` column, ``depth`` counts the images without
+ground truth in ``no gt`` and refuses non-finite predictions, ``run`` counts the frames
+the odometer failed on in ``failed``. A result with nothing finite to score is an error:
+one ``error:`` line naming the file or source, exit status 2.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from sganvo_ros.arguments import int_in_range, positive_float
 from sganvo_ros.evaluate import run
 from sganvo_ros.evaluate.alignment import ALIGNMENTS
 from sganvo_ros.evaluate.depth import METRICS, DepthEvalConfig, DepthMaps, evaluate_depth
@@ -61,16 +68,14 @@ def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _emit(args: argparse.Namespace, report: dict, table: str, subcommand: str) -> None:
+    """Write the JSON files first: a path that cannot be written fails before any table."""
     text = json.dumps(report, indent=2, allow_nan=False)
-    if args.json == "-":
-        print(text)
-    else:
-        print(table)
-        if args.json:
-            Path(args.json).write_text(text + "\n")
+    if args.json and args.json != "-":
+        Path(args.json).write_text(text + "\n")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"{subcommand}.json").write_text(text + "\n")
+    print(text if args.json == "-" else table)
 
 
 def _add_trajectory_inputs(parser: argparse.ArgumentParser) -> None:
@@ -86,7 +91,7 @@ def _add_trajectory_inputs(parser: argparse.ArgumentParser) -> None:
 _ODOMETRY_COLUMNS = {
     "frames": "gt_frames",
     "missing": "missing_frames",
-    "NaN": "nan_poses",
+    "non-finite": "nan_poses",
     "segments": "segments",
     "t_rel %": "t_rel_percent",
     "r_rel deg/100m": "r_rel_deg_per_100m",
@@ -97,7 +102,7 @@ _ODOMETRY_COLUMNS = {
 _SNIPPET_COLUMNS = {
     "snippets": "snippets",
     "skipped": "snippets_skipped_missing",
-    "NaN": "nan_poses",
+    "non-finite": "nan_poses",
     "ATE mean m": "ate_mean_m",
     "ATE std m": "ate_std_m",
 }
@@ -154,7 +159,10 @@ def run_odometry(args: argparse.Namespace) -> int:
 def add_snippets_arguments(parser: argparse.ArgumentParser) -> None:
     _add_trajectory_inputs(parser)
     parser.add_argument(
-        "--length", type=int, default=SNIPPET_LENGTH, help="frames per snippet (SfMLearner: 5)"
+        "--length",
+        type=int_in_range(2),
+        default=SNIPPET_LENGTH,
+        help="frames per snippet (SfMLearner: 5)",
     )
     _add_output_arguments(parser)
 
@@ -193,8 +201,12 @@ def add_depth_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         help="folder of .npy/16-bit PNG depth maps, an .npz or a stacked .npy",
     )
-    parser.add_argument("--min-depth", type=float, default=defaults.min_depth_m, help="metres")
-    parser.add_argument("--max-depth", type=float, default=defaults.max_depth_m, help="metres")
+    parser.add_argument(
+        "--min-depth", type=positive_float, default=defaults.min_depth_m, help="metres"
+    )
+    parser.add_argument(
+        "--max-depth", type=positive_float, default=defaults.max_depth_m, help="metres"
+    )
     parser.add_argument(
         "--no-garg-crop", action="store_true", help="score the whole image, not the Garg crop"
     )
@@ -216,8 +228,8 @@ def run_depth(args: argparse.Namespace) -> int:
     evaluation = evaluate_depth(DepthMaps(args.gt), DepthMaps(args.pred), config)
     report = {"gt": str(args.gt), "pred": str(args.pred), **evaluation.to_dict()}
     names = ("Abs Rel", "Sq Rel", "RMSE", "RMSE log", "d<1.25", "d<1.25^2", "d<1.25^3")
-    row = [report["images"], *(report[m] for m in METRICS)]
-    table = format_table(("images", *names), [row])
+    row = [report["images"], len(report["images_without_gt"]), *(report[m] for m in METRICS)]
+    table = format_table(("images", "no gt", *names), [row])
     if "median_scaling" in report:
         ratio = report["median_scaling"]
         table += (

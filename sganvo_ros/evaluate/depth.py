@@ -17,6 +17,13 @@ per key, or a single key ``data`` holding ``[N, H, W]``) or from one ``.npy`` of
 ``[N, H, W]`` (SfMLearner's prediction file); stacked arrays name their images ``0..N-1``.
 Pickled object arrays (Monodepth2's ``gt_depths.npz``) are refused, because loading one
 runs code; re-save them as one key per image.
+
+Bad input ends in one :class:`DepthEvalError` that names the file (and the image of a
+stacked file): a damaged ``.npz``, ``.npy`` or PNG, an array that is not a 2-D map. A
+prediction with a NaN or an infinity is refused, never scored on its finite pixels, so a
+network that fails on part of an image cannot score well; a non-finite ground-truth pixel
+is "no depth", like 0. Images without any valid ground-truth pixel are left out of the
+means and counted (``images_without_gt``).
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ from sganvo_ros.data.depth_png import read_depth_png
 LOG = logging.getLogger(__name__)
 
 GARG_CROP_FRACTIONS = (0.40810811, 0.99189189, 0.03594771, 0.96405229)
+NUMPY_MAGICS = (b"\x93NUMPY", b"PK\x03\x04", b"PK\x05\x06")  # .npy, .npz (a zip, or empty)
 METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
 
 
@@ -103,12 +111,20 @@ class ImageResult:
 
 
 def evaluate_depth_map(
-    gt: np.ndarray, pred: np.ndarray, config: DepthEvalConfig, name: str = "image"
+    gt: np.ndarray,
+    pred: np.ndarray,
+    config: DepthEvalConfig,
+    name: str = "image",
+    where: str | None = None,
 ) -> ImageResult | None:
-    """Score one prediction; ``None`` when the ground truth has no valid pixel."""
+    """Score one prediction; ``None`` when the ground truth has no valid pixel.
+
+    ``where`` names the prediction in errors (its file), ``name`` in the result.
+    """
+    where = where or f"prediction {name}"
     if not np.isfinite(pred).all():
         bad = int((~np.isfinite(pred)).sum())
-        raise DepthEvalError(f"prediction {name}: {bad} non-finite depths")
+        raise DepthEvalError(f"{where}: {bad} non-finite depths")
     height, width = gt.shape
     if pred.shape != gt.shape:
         pred = cv2.resize(pred.astype(np.float32), (width, height), interpolation=cv2.INTER_LINEAR)
@@ -123,7 +139,7 @@ def evaluate_depth_map(
     if config.median_scaling:
         median = float(np.median(pred_valid))
         if median <= 0:
-            raise DepthEvalError(f"prediction {name}: median depth {median} is not positive")
+            raise DepthEvalError(f"{where}: median depth {median} is not positive")
         ratio = float(np.median(gt_valid)) / median
         pred_valid *= ratio
     pred_valid = np.clip(pred_valid, config.min_depth_m, config.max_depth_m)
@@ -156,41 +172,73 @@ class DepthMaps:
             raise DepthEvalError(f"{self.path}: no depth maps")
 
     def _load_arrays(self) -> dict[str, np.ndarray]:
-        try:
-            loaded = np.load(self.path, allow_pickle=False)
-            if self.path.suffix == ".npy":
-                arrays = {self.path.stem: loaded} if loaded.ndim == 2 else {"data": loaded}
-            else:
-                arrays = {key: loaded[key] for key in loaded.files}
-        except ValueError as err:
-            raise DepthEvalError(
-                f"{self.path}: cannot load without pickle ({err}); save one array per key"
-            ) from None
-        except OSError as err:
-            raise DepthEvalError(f"{self.path}: cannot read ({err})") from None
+        arrays = load_numpy(self.path)
+        if isinstance(arrays, np.ndarray):
+            arrays = {self.path.stem: arrays} if arrays.ndim == 2 else {"data": arrays}
         if list(arrays) == ["data"] and arrays["data"].ndim == 3:
             return {str(i): image for i, image in enumerate(arrays["data"])}
         return arrays
+
+    def where(self, name: str) -> str:
+        """Return the file (and key) that holds image ``name``, for messages."""
+        return str(self._files[name]) if self._arrays is None else f"{self.path}[{name}]"
 
     def read(self, name: str) -> np.ndarray:
         """Return image ``name`` as float32 metres ``[H, W]``."""
         if self._arrays is not None:
             depth = self._arrays[name]
-            where = f"{self.path}[{name}]"
         else:
             file = self._files[name]
-            where = str(file)
-            depth = read_depth_png(file) if file.suffix == ".png" else self._read_npy(file)
-        if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.number):
-            raise DepthEvalError(f"{where}: expected a 2-D numeric depth map, got {depth.shape}")
-        return depth.astype(np.float32)
+            depth = read_depth_png(file) if file.suffix == ".png" else load_numpy(file)
+        if not _is_depth_map(depth):
+            found = f"{depth.dtype} {depth.shape}" if isinstance(depth, np.ndarray) else "an .npz"
+            raise DepthEvalError(
+                f"{self.where(name)}: expected a 2-D numeric depth map, got {found}"
+            )
+        with np.errstate(over="ignore"):  # beyond float32: infinite, refused in a prediction
+            return depth.astype(np.float32)
 
-    @staticmethod
-    def _read_npy(file: Path) -> np.ndarray:
-        try:
-            return np.load(file, allow_pickle=False)
-        except (ValueError, OSError) as err:
-            raise DepthEvalError(f"{file}: cannot read .npy ({err})") from None
+
+def _is_depth_map(value: object) -> bool:
+    return (
+        isinstance(value, np.ndarray)
+        and value.ndim == 2
+        and 0 not in value.shape
+        and (np.issubdtype(value.dtype, np.integer) or np.issubdtype(value.dtype, np.floating))
+    )
+
+
+def load_numpy(path: Path) -> np.ndarray | dict[str, np.ndarray]:
+    """Read an ``.npy`` (one array) or an ``.npz`` (arrays by key) without pickle.
+
+    Every failure is a :class:`DepthEvalError` naming the file: numpy raises BadZipFile,
+    zlib.error, EOFError or ValueError for a damaged file, and tries pickle on a foreign one.
+    """
+    try:
+        with path.open("rb") as stream:
+            magic = stream.read(6)
+    except OSError as err:
+        raise DepthEvalError(f"{path}: cannot read ({err.strerror})") from None
+    if not magic.startswith(NUMPY_MAGICS):
+        raise DepthEvalError(f"{path}: not an .npy or .npz file")
+    try:
+        loaded = np.load(path, allow_pickle=False)
+        if isinstance(loaded, np.ndarray):
+            return loaded
+        with loaded:
+            arrays = {key: loaded[key] for key in loaded.files}
+    except ValueError as err:
+        if "pickle" in str(err):
+            raise DepthEvalError(
+                f"{path}: cannot load without pickle ({err}); save one array per key"
+            ) from None
+        raise DepthEvalError(f"{path}: damaged ({err})") from None
+    except Exception as err:  # a damaged zip or stream; MemoryError for a lying header
+        raise DepthEvalError(f"{path}: damaged ({type(err).__name__}: {err})") from None
+    not_arrays = [key for key, value in arrays.items() if not isinstance(value, np.ndarray)]
+    if not_arrays:
+        raise DepthEvalError(f"{path}: {not_arrays[0]!r} is not a numpy array")
+    return arrays
 
 
 @dataclass
@@ -241,7 +289,7 @@ def evaluate_depth(
         LOG.info("%d predictions in %s have no ground truth, not evaluated", extra, pred.path)
     evaluation = DepthEvaluation(config)
     for name in tqdm(gt.names, desc="depth", unit="image", disable=None):
-        result = evaluate_depth_map(gt.read(name), pred.read(name), config, name)
+        result = evaluate_depth_map(gt.read(name), pred.read(name), config, name, pred.where(name))
         if result is None:
             evaluation.without_gt.append(name)
         else:

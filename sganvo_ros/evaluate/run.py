@@ -2,10 +2,18 @@
 
 It steps :class:`~sganvo_ros.odometer.Odometer` (the node's inference path) frame by frame
 and writes into ``--out``: ``trajectory.txt`` (KITTI form, the left camera in the first
-frame's camera frame), ``times.txt``, ``depth/NNNNNN.png`` (KITTI 16-bit depth PNGs at the
-network size), ``metrics.json`` and, with ground truth, ``gt.txt`` and ``top_view.png``.
-Odometry is scored when the source has ground-truth poses; depth when it is a KITTI root
-whose sequence has ``depth_2/`` (the synthetic drives).
+frame's camera frame), ``times.txt`` (a line per trajectory pose, seconds from the first
+frame), ``depth/NNNNNN.png`` (KITTI 16-bit depth PNGs at the network size),
+``metrics.json`` and, with ground truth, ``gt.txt`` and ``top_view.png``. Odometry is
+scored when the source has ground-truth poses; depth when it is a KITTI root whose
+sequence has ``depth_2/`` (the synthetic drives). The files appear only when the run
+succeeds: a run that fails part-way leaves ``--out`` as it was.
+
+A frame the odometer fails on (:class:`~sganvo_ros.odometer.FrameFailure`: a non-finite
+motion or depth) has no pose, no depth and no score; the odometer goes on from the last
+good pose. Such frames are counted in the ``failed`` column and ``failed_frames`` of
+``metrics.json``, and every score is over the frames that succeeded, missing ones as in
+``sganvo-eval odometry``. A run in which every frame failed is an error, never a score.
 
 The same pass also scores the network alone, the paper's method (its own motion chained
 and its own depth, before the refinement and the stereo fusion): ``trajectory_network.txt``
@@ -18,12 +26,20 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
+import shutil
+import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
 
+from sganvo_ros.arguments import int_in_range
 from sganvo_ros.evaluate.alignment import ALIGNMENTS
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
 from sganvo_ros.evaluate.motion import motion_agreement
@@ -36,9 +52,35 @@ from sganvo_ros.evaluate.trajectory import (
 )
 from sganvo_ros.pose_file import write_poses
 
+if TYPE_CHECKING:  # torch, imported only by a run
+    from sganvo_ros.odometer import Odometer
+
 LOG = logging.getLogger(__name__)
 # The odometer as configured, and the network alone inside it (see the module docstring).
 PATHS = ("odometer", "network")
+
+
+class RunError(ValueError):
+    """A run that gave nothing to score; the message names the source."""
+
+
+@contextmanager
+def staged_output(out: Path) -> Iterator[Path]:
+    """Yield a folder beside ``out`` whose files move into ``out`` only if the block succeeds.
+
+    A run that fails half-way (a damaged bag, every frame failed) then leaves nothing in
+    ``out`` that could pass for its result.
+    """
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    try:
+        yield staging
+        for file in sorted(p for p in staging.rglob("*") if p.is_file()):
+            target = out / file.relative_to(staging)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(file, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def score_odometry(
@@ -67,6 +109,7 @@ def summary_table(report: dict) -> str:
     header = (
         "",
         "frames",
+        "failed",
         "t_rel %",
         "r_rel deg/100m",
         "ATE m",
@@ -87,6 +130,7 @@ def summary_table(report: dict) -> str:
             [
                 name,
                 report["frames"],
+                report["failed_frames"],
                 odometry.get("t_rel_percent"),
                 odometry.get("r_rel_deg_per_100m"),
                 odometry.get("ate_m"),
@@ -109,13 +153,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
     parser.add_argument(
         "--reset-every",
-        type=int,
+        type=int_in_range(-1),
         default=-1,
         help="reset the recurrent state every k frames; -1 = the model's window, 0 = never",
     )
     parser.add_argument(
         "--refine-iterations",
-        type=int,
+        type=int_in_range(0),
         help="photometric motion refinement iterations per level (default: the odometer's); "
         "0 = the raw network",
     )
@@ -125,7 +169,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the network's depth alone, without the odometer's stereo depth fusion",
     )
     parser.add_argument(
-        "--depth-every", type=int, default=1, help="write a depth PNG every k frames"
+        "--depth-every",
+        type=int_in_range(1),
+        default=1,
+        help="write a depth PNG every k frames",
     )
     parser.add_argument(
         "--align", choices=ALIGNMENTS, default="none", help="trajectory alignment before scoring"
@@ -134,14 +181,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the odometer over the source, write the outputs and print the scores."""
-    # torch, OpenCV and rosbags only here: the other sganvo-eval subcommands stay light
-    from sganvo_ros.data.depth_png import write_depth_png
-    from sganvo_ros.data.kitti import KittiSequence
-    from sganvo_ros.data.stereo_source import is_kitti_root, open_stereo_source
-    from sganvo_ros.odometer import Odometer, OdometerConfig
+    from sganvo_ros.odometer import Odometer, OdometerConfig  # torch only here
 
-    if args.depth_every < 1:
-        raise ValueError(f"--depth-every must be >= 1, got {args.depth_every}")
     name = args.bag.stem if args.sequence is None else f"{args.bag.name}_{args.sequence}"
     out = args.out or Path("runs") / f"eval_{name}"
     refinement = (
@@ -154,27 +195,69 @@ def run(args: argparse.Namespace) -> int:
             reset_every=args.reset_every, stereo_depth=not args.no_stereo_depth, **refinement
         ),
     )
+    with staged_output(out) as staging:
+        report = _run_into(args, odometer, name, staging)
+    print(summary_table(report))
+    print(f"wrote {out}")
+    return 0
+
+
+@dataclass
+class OdometerPass:
+    """What one pass of the odometer over a source gave: every frame, and the good ones."""
+
+    frames: list[int] = field(default_factory=list)
+    gt_poses: list[np.ndarray | None] = field(default_factory=list)
+    first_stamp_ns: int = 0
+    failed: list[int] = field(default_factory=list)
+    estimated: list[int] = field(default_factory=list)
+    stamps: list[int] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+    poses: dict[str, list[np.ndarray]] = field(
+        default_factory=lambda: {path: [] for path in PATHS}
+    )
+    depth_scores: dict[str, DepthEvaluation] = field(
+        default_factory=lambda: {path: DepthEvaluation(DepthEvalConfig()) for path in PATHS}
+    )
+
+
+def _step_source(
+    args: argparse.Namespace, odometer: Odometer, name: str, out: Path
+) -> OdometerPass:
+    """Step ``odometer`` over every frame, writing depth PNGs into ``out`` as it goes."""
+    # OpenCV and rosbags only here: the other sganvo-eval subcommands stay light
+    from sganvo_ros.data.depth_png import write_depth_png
+    from sganvo_ros.data.kitti import KittiSequence
+    from sganvo_ros.data.stereo_source import is_kitti_root, open_stereo_source
+    from sganvo_ros.odometer import FrameFailure
+
     kitti = (
         KittiSequence(args.bag, args.sequence)
         if args.sequence is not None and is_kitti_root(args.bag)
         else None
     )
-    depth_config = DepthEvalConfig()
-    depth_scores = {path: DepthEvaluation(depth_config) for path in PATHS}
-    frames, stamps, gt_poses, times = [], [], [], []
-    poses: dict[str, list[np.ndarray]] = {path: [] for path in PATHS}
+    result = OdometerPass()
     source = open_stereo_source(args.bag, args.sequence)
     for position, frame in enumerate(tqdm(source, desc=f"odometry {name}", unit="frame")):
+        if not result.frames:
+            result.first_stamp_ns = frame.stamp_ns
+        result.frames.append(frame.index)
+        result.gt_poses.append(frame.gt_pose)
         start = time.perf_counter()
-        estimate = odometer.step(
-            frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
-        )
-        times.append(time.perf_counter() - start)
-        frames.append(frame.index)
-        poses["odometer"].append(estimate.t_odom_cam)
-        poses["network"].append(estimate.network_t_odom_cam)
-        stamps.append(frame.stamp_ns)
-        gt_poses.append(frame.gt_pose)
+        try:
+            estimate = odometer.step(
+                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+            )
+        except FrameFailure as failure:
+            if not result.failed:
+                LOG.warning("%s frame %d: %s", args.bag, frame.index, failure)
+            result.failed.append(frame.index)
+            continue
+        result.seconds.append(time.perf_counter() - start)
+        result.estimated.append(frame.index)
+        result.stamps.append(frame.stamp_ns)
+        result.poses["odometer"].append(estimate.t_odom_cam)
+        result.poses["network"].append(estimate.network_t_odom_cam)
         if position % args.depth_every:
             continue
         write_depth_png(out / "depth" / f"{frame.index:06d}.png", estimate.depth)
@@ -182,30 +265,56 @@ def run(args: argparse.Namespace) -> int:
         if gt_depth is None:
             continue
         for path, depth in (("odometer", estimate.depth), ("network", estimate.network_depth)):
-            scored = evaluate_depth_map(gt_depth, depth, depth_config, f"{frame.index}")
+            scores = result.depth_scores[path]
+            scored = evaluate_depth_map(gt_depth, depth, scores.config, f"{frame.index}")
             if scored is not None:
-                depth_scores[path].images.append(scored)
-    if not frames:
-        raise ValueError(f"{args.bag}: no stereo frames")
-    frame_array = np.asarray(frames)
-    write_trajectory(out / "trajectory.txt", frame_array, np.stack(poses["odometer"]))
-    write_trajectory(out / "trajectory_network.txt", frame_array, np.stack(poses["network"]))
-    first = stamps[0]
-    (out / "times.txt").write_text("".join(f"{(s - first) * 1e-9:.6f}\n" for s in stamps))
+                scores.images.append(scored)
+    return result
+
+
+def _run_into(args: argparse.Namespace, odometer: Odometer, name: str, out: Path) -> dict:
+    """Run the odometer over the source and write every output into ``out``; the report."""
+    result = _step_source(args, odometer, name, out)
+    if not result.frames:
+        raise RunError(f"{args.bag}: no stereo frames")
+    if not result.estimated:
+        raise RunError(
+            f"{args.bag}: the odometer failed on all {len(result.frames)} frames "
+            "(non-finite motion or depth), nothing to score"
+        )
+    if result.failed:
+        LOG.warning(
+            "%s: the odometer failed on %d of %d frames; they are left out of every score",
+            args.bag,
+            len(result.failed),
+            len(result.frames),
+        )
+    estimated = np.asarray(result.estimated)
+    write_trajectory(out / "trajectory.txt", estimated, np.stack(result.poses["odometer"]))
+    write_trajectory(out / "trajectory_network.txt", estimated, np.stack(result.poses["network"]))
+    (out / "times.txt").write_text(
+        "".join(f"{(s - result.first_stamp_ns) * 1e-9:.6f}\n" for s in result.stamps)
+    )
     parts = {
         path: {
             "odometry": None,
             "motion": None,
-            "depth": depth_scores[path].to_dict() if depth_scores[path].images else None,
+            "depth": scores.to_dict() if scores.images else None,
         }
-        for path in PATHS
+        for path, scores in result.depth_scores.items()
     }
-    if all(p is not None for p in gt_poses):
-        gt_array = np.stack(gt_poses)
-        write_trajectory(out / "gt.txt", frame_array, gt_array)
+    if all(p is not None for p in result.gt_poses):
+        frames, gt_poses = np.asarray(result.frames), np.stack(result.gt_poses)
+        write_trajectory(out / "gt.txt", frames, gt_poses)
         for path in PATHS:
             matched = match_trajectories(
-                frame_array, gt_array, frame_array, np.stack(poses[path]), name=name
+                frames,
+                gt_poses,
+                estimated,
+                np.stack(result.poses[path]),
+                name=name,
+                gt_label=f"{args.bag} ground truth",
+                result_label=f"{args.bag} {path} trajectory",
             )
             evaluation = evaluate_matched(matched, OdometryEvalConfig(alignment=args.align))
             parts[path]["odometry"] = evaluation.to_dict()
@@ -223,16 +332,16 @@ def run(args: argparse.Namespace) -> int:
         "checkpoint": str(args.checkpoint),
         "source": str(args.bag),
         "sequence": args.sequence,
-        "frames": len(frames),
+        "frames": len(result.frames),
+        "failed_frames": len(result.failed),
+        "failed_frame_indices": result.failed,
         "odometer": odometer.config.to_dict(),
         "seconds_per_frame": {
-            "mean": float(np.mean(times)),
-            "p95": float(np.percentile(times, 95)),
+            "mean": float(np.mean(result.seconds)),
+            "p95": float(np.percentile(result.seconds, 95)),
         },
         **parts["odometer"],
         "network": parts["network"],
     }
     (out / "metrics.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-    print(summary_table(report))
-    print(f"wrote {out}")
-    return 0
+    return report

@@ -41,9 +41,14 @@ module follows the devkit:
   term; here float64 and ``atan2(|vee(R - R^T)|, trace - 1)``, the same angle without the
   loss of precision of ``acos`` near zero. Differences are below the printed digits.
 
-Non-finite result poses are never averaged: they are left out like missing frames and
-reported by frame index. A result with a frame that the ground truth lacks (longer than
-its ground truth) or with no frame in common is an error.
+Non-finite result poses (a NaN or an infinity, how an estimator marks a frame it failed
+on) are never averaged: they are left out like missing frames, counted (``nan_poses``, the
+``non-finite`` column) and reported by frame index. Scoring the finite frames keeps what a
+partly failed run did measurable, and the count keeps the failures in sight. A result with
+no finite pose at all, with a frame that the ground truth lacks (longer than its ground
+truth) or with no frame in common is an error naming the file; so is a non-finite
+ground-truth pose. Pose files themselves are checked for plausible values on reading
+(``sganvo_ros.pose_file``).
 """
 
 from __future__ import annotations

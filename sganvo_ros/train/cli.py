@@ -16,6 +16,7 @@ import sys
 
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from sganvo_ros.arguments import int_in_range, positive_float
 from sganvo_ros.train.config import (
     KittiFolder,
     TrainConfig,
@@ -54,10 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="fine-tune: start from these weights (e.g. the shipped model), fresh optimisers",
     )
     parser.add_argument("--device", help="auto, cpu, cuda or cuda:K")
-    parser.add_argument("--epochs", type=int, help="optim.epochs")
-    parser.add_argument("--max-iterations", type=int, help="optim.max_iterations")
-    parser.add_argument("--batch-size", type=int, help="data.batch_size")
-    parser.add_argument("--seed", type=int, help="seed")
+    parser.add_argument("--epochs", type=int_in_range(1), help="optim.epochs")
+    parser.add_argument("--max-iterations", type=int_in_range(1), help="optim.max_iterations")
+    parser.add_argument("--batch-size", type=int_in_range(1), help="data.batch_size")
+    parser.add_argument("--seed", type=int_in_range(0), help="seed")
     parser.add_argument(
         "--set",
         action="append",
@@ -66,10 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="override any config key, e.g. --set optim.lr=2e-4 (repeatable)",
     )
     parser.add_argument(
-        "--stop-at", type=int, metavar="ITER", help="save and stop at this iteration"
+        "--stop-at", type=int_in_range(1), metavar="ITER", help="save and stop at this iteration"
     )
     parser.add_argument(
-        "--time-limit", type=float, metavar="MIN", help="save and stop after this many minutes"
+        "--time-limit",
+        type=positive_float,
+        metavar="MIN",
+        help="save and stop after this many minutes",
     )
     parser.add_argument("--print-config", action="store_true", help="print the config and exit")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")

@@ -2,12 +2,14 @@
 
 Every hyperparameter of a run lives here, so the YAML file (saved beside the checkpoints) is the
 whole recipe. Unknown keys are errors that name them, at any depth, because a misspelt key
-silently falling back to a default would make a run that looks configured and is not.
+silently falling back to a default would make a run that looks configured and is not. No
+setting takes a NaN or an infinity, so either is an error that names its key.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import types
 import typing
@@ -212,14 +214,21 @@ class TrainConfig:
 
     def validate(self) -> None:
         """Reject values no run can use, naming the key."""
+        non_finite = _non_finite_keys(self.to_dict(), "")
+        if non_finite:
+            raise ConfigError(f"not a finite number: {', '.join(non_finite)}")
         checks = [
             (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:"), "device"),
             (self.cpu_threads is None or self.cpu_threads >= 1, "cpu_threads"),
+            (self.seed >= 0, "seed"),
             (self.data.batch_size >= 1, "data.batch_size"),
             (self.data.stride >= 1, "data.stride"),
             (self.data.shuffle_buffer >= 0, "data.shuffle_buffer"),
             (self.optim.lr > 0 and self.optim.critic_lr > 0, "optim.lr / optim.critic_lr"),
-            (len(self.optim.betas) == 2, "optim.betas"),
+            (
+                len(self.optim.betas) == 2 and all(0 <= b < 1 for b in self.optim.betas),
+                "optim.betas (two numbers from 0 to below 1)",
+            ),
             (0 < self.optim.lr_decay_fraction <= 1, "optim.lr_decay_fraction"),
             (0 < self.optim.lr_decay_factor <= 1, "optim.lr_decay_factor"),
             (self.optim.epochs >= 1, "optim.epochs"),
@@ -229,6 +238,10 @@ class TrainConfig:
             ),
             (self.optim.critic_steps >= 0, "optim.critic_steps"),
             (self.optim.max_nonfinite_steps >= 1, "optim.max_nonfinite_steps"),
+            (
+                self.optim.grad_clip_norm is None or self.optim.grad_clip_norm > 0,
+                "optim.grad_clip_norm",
+            ),
             (self.checkpoint.interval >= 1, "checkpoint.interval"),
             (self.logging.scalar_interval >= 1, "logging.scalar_interval"),
             (self.logging.image_interval >= 1, "logging.image_interval"),
@@ -246,7 +259,11 @@ class TrainConfig:
         bad = [name for ok, name in checks if not ok]
         if bad:
             raise ConfigError(f"invalid value for {', '.join(bad)}")
-        self.model.build()
+        model = self.model.build()
+        try:
+            self.data.window_config(model)
+        except ValueError as err:
+            raise ConfigError(f"data: {err}") from None
 
     def to_dict(self) -> dict[str, Any]:
         """Return the configuration as plain python values (YAML- and checkpoint-safe)."""
@@ -256,6 +273,19 @@ class TrainConfig:
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Build a configuration; unknown keys raise :class:`ConfigError` naming them."""
         return _from_plain(cls, data, "")
+
+
+def _non_finite_keys(value: Any, key: str) -> list[str]:
+    """Keys of the NaN and infinite numbers in a plain config (no setting takes one)."""
+    if isinstance(value, dict):
+        return [k for name, v in value.items() for k in _non_finite_keys(v, _join(key, name))]
+    if isinstance(value, list):
+        return [k for i, v in enumerate(value) for k in _non_finite_keys(v, f"{key}[{i}]")]
+    return [key] if isinstance(value, float) and not math.isfinite(value) else []
+
+
+def _join(where: str, name: Any) -> str:
+    return f"{where}.{name}" if where else str(name)
 
 
 def _to_plain(value: Any) -> Any:
@@ -346,6 +376,8 @@ def load_config(path: str | Path) -> TrainConfig:
         text = path.read_text()
     except OSError as err:
         raise ConfigError(f"{path}: cannot read config ({err.strerror})") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:

@@ -21,6 +21,7 @@ import dataclasses
 import functools
 import logging
 import math
+import signal
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -34,12 +35,12 @@ from torch.nn.parallel import DistributedDataParallel
 from sganvo_ros.losses import LossWeights, critic_loss, generator_loss
 from sganvo_ros.model import SGANVO, SGANVOCritics, StepOutput
 from sganvo_ros.odometer import OdometerConfig
+from sganvo_ros.stop_signals import StopSignals
 from sganvo_ros.train.checkpointing import ResumeError, RunCheckpoints, load_initial_weights
-from sganvo_ros.train.config import TrainConfig, save_config
+from sganvo_ros.train.config import ConfigError, TrainConfig, save_config
 from sganvo_ros.train.distributed import DistributedContext, init_distributed
 from sganvo_ros.train.logging_sinks import RunLog, depth_colormap
 from sganvo_ros.train.rng import capture_rng_state, restore_rng_state, seed_everything
-from sganvo_ros.train.stop_signals import StopSignals
 from sganvo_ros.train.teacher import OdometerTeacher
 from sganvo_ros.train.train_data import TrainingWindows
 from sganvo_ros.train.validation import Validator
@@ -102,6 +103,14 @@ def lr_multiplier(
 
 def _finite(value: torch.Tensor) -> bool:
     return bool(torch.isfinite(value).all().item())
+
+
+def _announce_stop(received: signal.Signals) -> None:
+    LOGGER.warning(
+        "%s received: stopping after this iteration and saving a checkpoint "
+        "(send it again to stop at once)",
+        received.name,
+    )
 
 
 class Trainer:
@@ -186,6 +195,8 @@ class Trainer:
         """Refuse to start a fresh run over another one, unless told to (``--overwrite``)."""
         if resume and overwrite:
             raise ResumeError("--resume continues the run in the folder, --overwrite deletes it")
+        if self.out_dir.exists() and not self.out_dir.is_dir():
+            raise ConfigError(f"out {self.out_dir}: exists and is not a folder")
         previous = [] if resume else self.checkpoints.previous_run()
         self.context.barrier()  # every rank has looked before rank 0 deletes anything
         if not previous:
@@ -446,7 +457,7 @@ class Trainer:
         reason = ""
         best_path = self.checkpoints.best_path if self.checkpoints.best_path.exists() else None
         try:
-            with StopSignals() as signals:
+            with StopSignals(_announce_stop) as signals:
                 reason, best_path = self._loop(
                     log, signals, stop_at_iteration, start, time_limit_s, best_path
                 )
@@ -582,8 +593,13 @@ class Trainer:
             LOGGER.info("validation at iteration %d: %s", self.iteration, summary or "-")
         name = self.config.validation.best_metric
         value = metrics.get(name, metrics.get("train_loss"))
+        # Scores cover only the frames that succeeded: a model that failed any is never best.
+        failed = sum(v for k, v in metrics.items() if k.endswith("/failed_frames"))
+        if failed and self.context.is_main:
+            LOGGER.warning("validation: %d frames failed (non-finite); not a best.pt", failed)
         if (
             value is not None
+            and not failed
             and math.isfinite(value)
             and (self.best_value is None or value < self.best_value)
         ):

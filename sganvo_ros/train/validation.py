@@ -22,6 +22,7 @@ from itertools import islice
 import numpy as np
 import torch
 
+from sganvo_ros.data.bag_reader import StereoBagReader
 from sganvo_ros.data.frame import StereoFrame
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.stereo_source import open_stereo_source
@@ -37,7 +38,7 @@ from sganvo_ros.evaluate.trajectory import (
     pooled_metrics,
 )
 from sganvo_ros.model import SGANVO
-from sganvo_ros.odometer import Odometer, OdometerConfig
+from sganvo_ros.odometer import FrameFailure, Odometer, OdometerConfig
 from sganvo_ros.train.config import TrainConfig
 
 LOGGER = logging.getLogger(__name__)
@@ -58,6 +59,7 @@ class DriveResult:
     snippets: SnippetEvaluation | None = None
     motion: MotionAgreement | None = None
     depth: list[dict[str, float]] = field(default_factory=list)
+    failed_frames: int = 0  # frames the odometer refused as non-finite; left out of scores
 
 
 def _score_trajectory(
@@ -107,9 +109,14 @@ def run_drive(
     gt_numbers, gt_poses = [], []
     depth_config = DepthEvalConfig()
     for position, frame in enumerate(frames):
-        estimate = odometer.step(
-            frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
-        )
+        try:
+            estimate = odometer.step(
+                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+            )
+        except FrameFailure:
+            for result in results.values():
+                result.failed_frames += 1
+            continue
         numbers.append(frame.index)
         estimates["network"].append(estimate.network_t_odom_cam)
         estimates["odometer"].append(estimate.t_odom_cam)
@@ -131,8 +138,12 @@ def run_drive(
 
 
 def pool_results(results: list[DriveResult]) -> dict[str, float]:
-    """Pool drives into the validation scalars (undefined metrics are left out)."""
-    metrics: dict[str, float] = {}
+    """Pool drives into the validation scalars (undefined metrics are left out).
+
+    ``failed_frames`` is always there: scores cover only the frames that succeeded, so a
+    network that fails on most frames must show it beside its (flattering) scores.
+    """
+    metrics: dict[str, float] = {"failed_frames": float(sum(r.failed_frames for r in results))}
     evaluations = [r.trajectory for r in results if r.trajectory is not None]
     if evaluations:
         pooled = pooled_metrics(evaluations)
@@ -182,6 +193,11 @@ class Validator:
         self.snippet_length = config.validation.snippet_length
         self.odometer = config.validation.odometer
         self.device = device
+        # Open every drive now: a missing or damaged one fails before the first iteration.
+        for bag in self.bags:
+            StereoBagReader(bag, topics=self.topics, tolerance_s=self.tolerance_s)
+        for folder in self.kitti:
+            KittiSequence(folder.path, folder.sequence)
 
     def evaluate(self, model: SGANVO) -> dict[str, float]:
         """Return ``PATH/metric`` pooled over every held-out drive (empty without drives)."""
