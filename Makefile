@@ -14,7 +14,7 @@ $(STAMP): requirements.txt requirements-test.txt setup.py
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m sganvo_ros.demo --out demo_out
+	$(PY) -m sganvo_ros.ros.demo --out demo_out
 
 test: $(STAMP)
 	$(PY) -m pytest -q

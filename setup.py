@@ -23,8 +23,8 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "vo_node = sganvo_ros.node:main",
-            "sganvo-play = sganvo_ros.play:main",
+            "vo_node = sganvo_ros.ros.node:main",
+            "sganvo-play = sganvo_ros.ros.play:main",
             "sganvo-synth = sganvo_ros.data.synth:main",
             "sganvo-kitti2bag = sganvo_ros.data.kitti2bag:main",
             "sganvo-eval = sganvo_ros.evaluate.cli:main",

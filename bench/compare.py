@@ -66,7 +66,7 @@ def _worker(method: str, drive: Path, checkpoint: str | None, out: Path) -> dict
             poses.append(vo.step(frame.left, frame.right))
             step_seconds.append(time.perf_counter() - start)
     else:
-        from sganvo_ros.odometer import Odometer, OdometerConfig
+        from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
         config = OdometerConfig(refine_iterations=0, stereo_depth=False)
         odometer = Odometer.from_checkpoint(

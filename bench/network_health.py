@@ -32,12 +32,12 @@ import numpy as np
 import torch
 from machine import cpu_name
 
+from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.evaluate.motion import motion_agreement
 from sganvo_ros.evaluate.trajectory import match_trajectories
-from sganvo_ros.node import shipped_checkpoint
-from sganvo_ros.odometer import Odometer, OdometerConfig
+from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TRAJECTORY = ROOT.parent / "shared" / "data" / "kitti_odometry_gt_poses" / "10.txt"

@@ -29,15 +29,15 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
+from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data import StereoTopics, open_stereo_source
-from sganvo_ros.demo import OutputRecorder, start_vo_node, stop_vo_node
-from sganvo_ros.node import shipped_checkpoint
-from sganvo_ros.ros_conversion import (
+from sganvo_ros.ros.conversion import (
     array_to_image,
     intrinsics_to_camera_info,
     ns_to_stamp,
     stamp_to_ns,
 )
+from sganvo_ros.ros.demo import OutputRecorder, start_vo_node, stop_vo_node
 
 
 def _checkpoint(path: str, work: Path) -> tuple[Path, str]:
@@ -135,7 +135,7 @@ def measure_node(sender, recorder, rate_hz: float, count: int) -> dict:
 def measure_odometer(checkpoint: Path, frames, threads: int) -> tuple[float, float]:
     import torch
 
-    from sganvo_ros.odometer import Odometer
+    from sganvo_ros.vo.odometer import Odometer
 
     torch.set_num_threads(threads)
     odometer = Odometer.from_checkpoint(checkpoint)

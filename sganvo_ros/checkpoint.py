@@ -8,6 +8,7 @@ such (:class:`DeviceError`), never as a broken file.
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 import pickle
 import tempfile
@@ -23,6 +24,7 @@ from sganvo_ros.model.config import VERSION_1_FIELDS
 FORMAT = "sganvo_ros.checkpoint"
 VERSION = 2  # 2 added the config fields of VERSION_1_FIELDS; version 1 files still load
 READABLE_VERSIONS = (1, 2)
+SHIPPED_MODEL = "models/sganvo_lite.pt"  # package data of sganvo_ros
 
 _PLAIN = (bool, int, float, str, type(None))
 
@@ -218,3 +220,8 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> S
             f"checkpoint {path}: weights do not fit its config ({_first_line(error)})"
         ) from None
     return model.to(device).eval()
+
+
+def shipped_checkpoint() -> Path:
+    """Path of the model shipped as package data (it may not be installed)."""
+    return Path(str(importlib.resources.files("sganvo_ros") / SHIPPED_MODEL))

@@ -11,7 +11,7 @@ from bad_input_testkit import BadInput, assert_refused, cases
 from vo_testkit import TINY_CONFIG, isolate_ros, make_checkpoint, tiny_model
 
 from sganvo_ros.checkpoint import save_checkpoint
-from sganvo_ros.node import main
+from sganvo_ros.ros.node import main
 
 pytestmark = pytest.mark.ros
 isolate_ros()

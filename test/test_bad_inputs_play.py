@@ -8,7 +8,7 @@ import pytest
 from bad_input_testkit import BadInput, assert_refused, cases
 from vo_testkit import damaged_bag, isolate_ros, write_texture_bag
 
-from sganvo_ros.play import main
+from sganvo_ros.ros.play import main
 
 pytestmark = pytest.mark.ros
 isolate_ros()

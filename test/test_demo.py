@@ -5,7 +5,7 @@ import json
 import pytest
 from vo_testkit import isolate_ros, make_checkpoint
 
-from sganvo_ros.demo import main
+from sganvo_ros.ros.demo import main
 
 pytestmark = pytest.mark.ros
 isolate_ros()

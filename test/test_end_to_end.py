@@ -25,9 +25,9 @@ from vo_testkit import (
 
 from sganvo_ros.data.stereo_source import open_stereo_source
 from sganvo_ros.data.topics import StereoTopics
-from sganvo_ros.odometer import Odometer
 from sganvo_ros.pose_file import read_poses
-from sganvo_ros.ros_conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
+from sganvo_ros.ros.conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
+from sganvo_ros.vo.odometer import Odometer
 
 pytestmark = pytest.mark.ros
 isolate_ros()
@@ -53,7 +53,7 @@ def test_played_bag_gives_the_offline_trajectory_without_drops(tmp_path):
     env = os.environ.copy()
     node_log = (tmp_path / "vo_node.log").open("w")
     node = subprocess.Popen(
-        [sys.executable, "-m", "sganvo_ros.node", "--ros-args"]
+        [sys.executable, "-m", "sganvo_ros.ros.node", "--ros-args"]
         + ["-p", f"checkpoint:={checkpoint}", "-p", f"trajectory_file:={trajectory}"]
         + ["-p", "status_period:=0.2", "-p", "qos_reliability:=reliable"],
         env=env,
@@ -66,7 +66,7 @@ def test_played_bag_gives_the_offline_trajectory_without_drops(tmp_path):
         wait_until(lambda: recorder.count("status") > 0, 60, "vo_node to start")
         topics = StereoTopics()
         play = subprocess.run(
-            [sys.executable, "-m", "sganvo_ros.play", str(bag), "--wait-for-subscribers", "30"]
+            [sys.executable, "-m", "sganvo_ros.ros.play", str(bag), "--wait-for-subscribers", "30"]
             + ["--topics", topics.left_image, topics.right_image]
             + [topics.left_info, topics.right_info],
             env=env,

@@ -10,8 +10,8 @@ from vo_testkit import make_checkpoint, synthetic_drive
 from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.kitti2bag import convert
 from sganvo_ros.evaluate.cli import main
-from sganvo_ros.odometer import FrameFailure, Odometer, OdometerConfig, OdometerInputError
 from sganvo_ros.pose_file import read_poses
+from sganvo_ros.vo.odometer import FrameFailure, Odometer, OdometerConfig, OdometerInputError
 
 FRAMES = 12
 

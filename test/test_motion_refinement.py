@@ -7,7 +7,7 @@ import torch
 from sganvo_ros.data import KittiSequence
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.geometry import invert_pose, mat_to_pose_vec, pose_vec_to_mat
-from sganvo_ros.motion_refinement import RefinementConfig, photometric_error, refine_motion
+from sganvo_ros.vo.motion_refinement import RefinementConfig, photometric_error, refine_motion
 
 
 @pytest.fixture(scope="module")

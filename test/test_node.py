@@ -27,10 +27,10 @@ from vo_testkit import (
     wait_until,
 )
 
-from sganvo_ros.node import NodeSettings, VoNode, main
-from sganvo_ros.odometer import Odometer, OdometerConfig
 from sganvo_ros.pose_file import read_poses
-from sganvo_ros.ros_conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
+from sganvo_ros.ros.conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
+from sganvo_ros.ros.node import NodeSettings, VoNode, main
+from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 pytestmark = pytest.mark.ros
 isolate_ros()
@@ -544,7 +544,7 @@ def test_integer_yaml_values_are_accepted_for_floats(rig):
 def test_shipped_config_documents_every_parameter_with_its_default():
     import yaml
 
-    from sganvo_ros.node import NodeSettings
+    from sganvo_ros.ros.node import NodeSettings
 
     config = Path(__file__).resolve().parents[1] / "config" / "vo_node.yaml"
     parameters = yaml.safe_load(config.read_text())["/**"]["ros__parameters"]

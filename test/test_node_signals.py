@@ -59,7 +59,7 @@ def test_a_shutdown_signal_writes_the_trajectory_and_exits_0(checkpoint, tmp_pat
     log_path = tmp_path / "vo_node.log"
     with log_path.open("w") as log:
         node = subprocess.Popen(
-            [sys.executable, "-m", "sganvo_ros.node", "--ros-args"]
+            [sys.executable, "-m", "sganvo_ros.ros.node", "--ros-args"]
             + ["-p", f"checkpoint:={checkpoint}", "-p", f"trajectory_file:={trajectory}"]
             + ["-p", "qos_reliability:=reliable", "-p", "publish_depth:=false"],
             cwd=ROOT,

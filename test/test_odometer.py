@@ -17,7 +17,7 @@ from vo_testkit import (
 
 from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.kitti import KittiSequence
-from sganvo_ros.odometer import (
+from sganvo_ros.vo.odometer import (
     FrameFailure,
     Odometer,
     OdometerConfig,

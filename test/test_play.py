@@ -24,7 +24,7 @@ from vo_testkit import (
 )
 
 from sganvo_ros.data.topics import StereoTopics
-from sganvo_ros.play import Player, main, message_class
+from sganvo_ros.ros.play import Player, main, message_class
 
 pytestmark = pytest.mark.ros
 isolate_ros()
@@ -93,7 +93,7 @@ def test_loop_replays_until_interrupted(bag, listener):
     images = []
     node.create_subscription(Image, topic, images.append, QoSProfile(depth=100))
     process = subprocess.Popen(
-        [sys.executable, "-m", "sganvo_ros.play", str(bag), "--loop", "--rate", "10"]
+        [sys.executable, "-m", "sganvo_ros.ros.play", str(bag), "--loop", "--rate", "10"]
         + ["--topics", topic, "--wait-for-subscribers", "20"],
         env=os.environ.copy(),
         stderr=subprocess.PIPE,

@@ -5,7 +5,7 @@ import pytest
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from sganvo_ros.ros_conversion import (
+from sganvo_ros.ros.conversion import (
     FORWARD_OPTICAL_ROTATION,
     MessageError,
     array_to_image,

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.evaluate.motion import motion_agreement
 from sganvo_ros.evaluate.trajectory import match_trajectories
-from sganvo_ros.node import shipped_checkpoint
-from sganvo_ros.odometer import Odometer, OdometerConfig
+from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 KITTI_10 = Path(__file__).resolve().parents[2] / "shared/data/kitti_odometry_gt_poses/10.txt"
 FRAMES = 150  # bench/network_health.py's drive

@@ -4,7 +4,7 @@ import pytest
 
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
-from sganvo_ros.stereo_depth import StereoDepthConfig, StereoDepthFusion, fill_unmeasured
+from sganvo_ros.vo.stereo_depth import StereoDepthConfig, StereoDepthFusion, fill_unmeasured
 
 HEIGHT, WIDTH, DISPARITY = 64, 192, 6
 

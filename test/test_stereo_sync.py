@@ -2,7 +2,7 @@ import threading
 
 import pytest
 
-from sganvo_ros.stereo_sync import LatestMailbox, StereoPairer
+from sganvo_ros.vo.stereo_sync import LatestMailbox, StereoPairer
 
 MS = 1_000_000
 

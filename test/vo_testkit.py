@@ -148,7 +148,7 @@ def stereo_messages(left, right, stamp_ns, intrinsics=INTRINSICS, baseline=BASEL
     """Build the ``(left, right)`` Images and CameraInfos of one frame as rclpy messages."""
     from std_msgs.msg import Header
 
-    from sganvo_ros.ros_conversion import array_to_image, intrinsics_to_camera_info, ns_to_stamp
+    from sganvo_ros.ros.conversion import array_to_image, intrinsics_to_camera_info, ns_to_stamp
 
     stamp = ns_to_stamp(stamp_ns)
     left_header = Header(stamp=stamp, frame_id="camera_color_left")

@@ -17,7 +17,7 @@ import argparse
 import json
 import logging
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +27,7 @@ from sganvo_ros.evaluate.alignment import ALIGNMENTS
 from sganvo_ros.evaluate.depth import METRICS, DepthEvalConfig, DepthMaps, evaluate_depth
 from sganvo_ros.evaluate.plots import plot_segment_errors, plot_top_view
 from sganvo_ros.evaluate.snippets import SNIPPET_LENGTH, SnippetEvaluation, snippet_ate
+from sganvo_ros.evaluate.table import format_table
 from sganvo_ros.evaluate.trajectory import (
     OdometryEvalConfig,
     evaluate_sequence,
@@ -43,23 +44,6 @@ class Subcommand:
     help: str
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int]
-
-
-def format_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    """Return a right-aligned plain-text table; ``None`` prints as ``-``."""
-
-    def cell(value: object) -> str:
-        if value is None:
-            return "-"
-        if isinstance(value, float):
-            return f"{value:.4f}" if abs(value) < 100 else f"{value:.1f}"
-        return str(value)
-
-    cells = [list(header)] + [[cell(v) for v in row] for row in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
 
 
 def _add_output_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,6 +1,6 @@
 """``sganvo-eval run``: the odometer over a bag or KITTI sequence, then its scores.
 
-It steps :class:`~sganvo_ros.odometer.Odometer` (the node's inference path) frame by frame
+It steps :class:`~sganvo_ros.vo.odometer.Odometer` (the node's inference path) frame by frame
 and writes into ``--out``: ``trajectory.txt`` (KITTI form, the left camera in the first
 frame's camera frame), ``times.txt`` (a line per trajectory pose, seconds from the first
 frame), ``depth/NNNNNN.png`` (KITTI 16-bit depth PNGs at the network size),
@@ -9,7 +9,7 @@ scored when the source has ground-truth poses; depth when it is a KITTI root who
 sequence has ``depth_2/`` (the synthetic drives). The files appear only when the run
 succeeds: a run that fails part-way leaves ``--out`` as it was.
 
-A frame the odometer fails on (:class:`~sganvo_ros.odometer.FrameFailure`: a non-finite
+A frame the odometer fails on (:class:`~sganvo_ros.vo.odometer.FrameFailure`: a non-finite
 motion or depth) has no pose, no depth and no score; the odometer goes on from the last
 good pose. Such frames are counted in the ``failed`` column and ``failed_frames`` of
 ``metrics.json``, and every score is over the frames that succeeded, missing ones as in
@@ -44,6 +44,7 @@ from sganvo_ros.evaluate.alignment import ALIGNMENTS
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
 from sganvo_ros.evaluate.motion import motion_agreement
 from sganvo_ros.evaluate.plots import plot_top_view
+from sganvo_ros.evaluate.table import format_table
 from sganvo_ros.evaluate.trajectory import (
     OdometryEvalConfig,
     SequenceEvaluation,
@@ -53,7 +54,7 @@ from sganvo_ros.evaluate.trajectory import (
 from sganvo_ros.pose_file import write_poses
 
 if TYPE_CHECKING:  # torch, imported only by a run
-    from sganvo_ros.odometer import Odometer
+    from sganvo_ros.vo.odometer import Odometer
 
 LOG = logging.getLogger(__name__)
 # The odometer as configured, and the network alone inside it (see the module docstring).
@@ -104,8 +105,6 @@ def write_trajectory(path: Path, frames: np.ndarray, poses: np.ndarray) -> None:
 
 def summary_table(report: dict) -> str:
     """Return the headline numbers of a report, a row per path scored (``-``: not scored)."""
-    from sganvo_ros.evaluate.cli import format_table  # cli imports this module
-
     header = (
         "",
         "frames",
@@ -181,7 +180,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the odometer over the source, write the outputs and print the scores."""
-    from sganvo_ros.odometer import Odometer, OdometerConfig  # torch only here
+    from sganvo_ros.vo.odometer import Odometer, OdometerConfig  # torch only here
 
     name = args.bag.stem if args.sequence is None else f"{args.bag.name}_{args.sequence}"
     out = args.out or Path("runs") / f"eval_{name}"
@@ -229,7 +228,7 @@ def _step_source(
     from sganvo_ros.data.depth_png import write_depth_png
     from sganvo_ros.data.kitti import KittiSequence
     from sganvo_ros.data.stereo_source import is_kitti_root, open_stereo_source
-    from sganvo_ros.odometer import FrameFailure
+    from sganvo_ros.vo.odometer import FrameFailure
 
     kitti = (
         KittiSequence(args.bag, args.sequence)

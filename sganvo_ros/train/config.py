@@ -25,7 +25,7 @@ from sganvo_ros.data.bag_reader import DEFAULT_TOLERANCE_S
 from sganvo_ros.data.topics import StereoTopics
 from sganvo_ros.losses import LossWeights
 from sganvo_ros.model import SGANVOConfig
-from sganvo_ros.odometer import OdometerConfig
+from sganvo_ros.vo.odometer import OdometerConfig
 
 _EXPONENT_NUMBER = re.compile(r"[-+]?\d+(\.\d*)?[eE][-+]?\d+")
 

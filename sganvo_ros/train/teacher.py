@@ -2,7 +2,7 @@
 
 Beyond the paper. The odometer corrects the network's depth with stereo block matching and
 refines the network's motion by direct photometric alignment under that depth
-(:mod:`sganvo_ros.stereo_depth`, :mod:`sganvo_ros.motion_refinement`). Neither uses ground
+(:mod:`sganvo_ros.vo.stereo_depth`, :mod:`sganvo_ros.vo.motion_refinement`). Neither uses ground
 truth, and both are far more accurate than the network is for most of its training. So on
 every training window they run on the same augmented images the network saw, started from
 the network's own estimates, and their results become extra targets: the matched
@@ -19,8 +19,8 @@ import torch
 from sganvo_ros.geometry import disparity_to_depth, mat_to_pose_vec
 from sganvo_ros.losses import DistillationTargets
 from sganvo_ros.model import SGANVOConfig, StepOutput
-from sganvo_ros.motion_refinement import RefinementConfig, refine_motion
-from sganvo_ros.stereo_depth import StereoDepthFusion, fill_unmeasured
+from sganvo_ros.vo.motion_refinement import RefinementConfig, refine_motion
+from sganvo_ros.vo.stereo_depth import StereoDepthFusion, fill_unmeasured
 
 
 def _to_uint8(image: torch.Tensor) -> np.ndarray:

@@ -34,7 +34,6 @@ from torch.nn.parallel import DistributedDataParallel
 
 from sganvo_ros.losses import LossWeights, critic_loss, generator_loss
 from sganvo_ros.model import SGANVO, SGANVOCritics, StepOutput
-from sganvo_ros.odometer import OdometerConfig
 from sganvo_ros.stop_signals import StopSignals
 from sganvo_ros.train.checkpointing import ResumeError, RunCheckpoints, load_initial_weights
 from sganvo_ros.train.config import ConfigError, TrainConfig, save_config
@@ -44,6 +43,7 @@ from sganvo_ros.train.rng import capture_rng_state, restore_rng_state, seed_ever
 from sganvo_ros.train.teacher import OdometerTeacher
 from sganvo_ros.train.train_data import TrainingWindows
 from sganvo_ros.train.validation import Validator
+from sganvo_ros.vo.odometer import OdometerConfig
 
 LOGGER = logging.getLogger(__name__)
 

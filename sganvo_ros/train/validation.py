@@ -1,4 +1,4 @@
-"""Validation on held-out drives, through the :class:`~sganvo_ros.odometer.Odometer`.
+"""Validation on held-out drives, through the :class:`~sganvo_ros.vo.odometer.Odometer`.
 
 The odometer is the one inference path users get (the node and ``sganvo-eval`` step it), so
 validation scores exactly what a user would: the model run frame by frame over the whole drive
@@ -38,8 +38,8 @@ from sganvo_ros.evaluate.trajectory import (
     pooled_metrics,
 )
 from sganvo_ros.model import SGANVO
-from sganvo_ros.odometer import FrameFailure, Odometer, OdometerConfig
 from sganvo_ros.train.config import TrainConfig
+from sganvo_ros.vo.odometer import FrameFailure, Odometer, OdometerConfig
 
 LOGGER = logging.getLogger(__name__)
 

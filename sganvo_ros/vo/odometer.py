@@ -10,13 +10,13 @@ and error images return to zero, but the previous image is kept, so the step acr
 reset is still estimated from the two real frames around it and the trajectory never jumps.
 
 Each frame's motion from the pose network is refined by direct photometric alignment
-under the frame's depth (:mod:`sganvo_ros.motion_refinement`), unless
+under the frame's depth (:mod:`sganvo_ros.vo.motion_refinement`), unless
 ``refine_iterations`` is 0: the network gives the start and the metric scale, the
 alignment the precision.
 
 The right image, when given, is used twice. With ``stereo_depth`` (the default) the
 network's depth is corrected wherever the stereo pair measures disparity
-(:mod:`sganvo_ros.stereo_depth`), and that fused depth is what the motion refinement aligns
+(:mod:`sganvo_ros.vo.stereo_depth`), and that fused depth is what the motion refinement aligns
 under and what the estimate returns. And a stereo photometric check: the disparity should
 map the right image onto the left one; the mean absolute residual of that warp grows where
 depth, and with it the metric scale of the motion, is unreliable. It inflates the reported
@@ -44,9 +44,9 @@ from sganvo_ros.geometry import (
     scale_intrinsics,
 )
 from sganvo_ros.model import SGANVO
-from sganvo_ros.motion_refinement import RefinementConfig, refine_motion
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
-from sganvo_ros.stereo_depth import StereoDepthFusion
+from sganvo_ros.vo.motion_refinement import RefinementConfig, refine_motion
+from sganvo_ros.vo.stereo_depth import StereoDepthFusion
 
 
 class OdometerInputError(ValueError):

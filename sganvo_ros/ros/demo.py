@@ -1,4 +1,4 @@
-"""``python -m sganvo_ros.demo`` (``make demo``): the whole pipeline on a synthetic drive.
+"""``python -m sganvo_ros.ros.demo`` (``make demo``): the whole pipeline on a synthetic drive.
 
 Steps, each what a user would run by hand: ``sganvo-synth`` renders a stereo drive as a
 KITTI sequence, ``sganvo-kitti2bag`` turns it into a bag, ``vo_node`` starts as its own
@@ -40,11 +40,11 @@ from sganvo_ros.data.kitti import seconds_to_ns
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
 from sganvo_ros.evaluate.plots import plot_top_view
 from sganvo_ros.evaluate.run import score_odometry, summary_table, write_trajectory
-from sganvo_ros.node import resolve_checkpoint
 from sganvo_ros.pose_file import read_poses
-from sganvo_ros.ros_conversion import image_to_array, stamp_to_ns
+from sganvo_ros.ros.conversion import image_to_array, stamp_to_ns
+from sganvo_ros.ros.node import resolve_checkpoint
 
-LOG = logging.getLogger("sganvo_ros.demo")
+LOG = logging.getLogger("sganvo_ros.ros.demo")
 DEPTH_PNGS = 4
 
 
@@ -126,7 +126,7 @@ class OutputRecorder:
 
 def start_vo_node(parameters: dict[str, object], log: Path) -> subprocess.Popen:
     """Start ``vo_node`` as its own process (its output goes to ``log``)."""
-    command = [sys.executable, "-m", "sganvo_ros.node", "--ros-args"]
+    command = [sys.executable, "-m", "sganvo_ros.ros.node", "--ros-args"]
     for name, value in parameters.items():
         command += ["-p", f"{name}:={value}"]
     with log.open("w") as stream:
@@ -157,7 +157,7 @@ def depth_preview(left: np.ndarray, depth: np.ndarray) -> np.ndarray:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m sganvo_ros.demo", description=__doc__.splitlines()[0]
+        prog="python -m sganvo_ros.ros.demo", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder")
     parser.add_argument(
@@ -185,7 +185,7 @@ def _render(out: Path, frames: int, size: str, seed: int) -> tuple[Path, Path]:
 
 def run_demo(args: argparse.Namespace) -> dict:
     """Run every step; return the report that was written to ``metrics.json``."""
-    from sganvo_ros.play import main as play_main
+    from sganvo_ros.ros.play import main as play_main
 
     checkpoint = resolve_checkpoint(args.checkpoint)  # before minutes of rendering
     out: Path = args.out

@@ -32,7 +32,7 @@ from rosgraph_msgs.msg import Clock
 
 from sganvo_ros.arguments import int_in_range, non_negative_float, positive_float
 
-LOG = logging.getLogger("sganvo_ros.play")
+LOG = logging.getLogger("sganvo_ros.ros.play")
 MATCH_SETTLE_S = 0.5
 DELIVERY_TIMEOUT_S = 5.0  # how long the last messages may take to be acknowledged
 POLL_S = 0.1  # the longest sleep between checks that the context is still up
