@@ -38,6 +38,7 @@ from sganvo_ros.ros.conversion import (
     stamp_to_ns,
 )
 from sganvo_ros.ros.demo import OutputRecorder, start_vo_node, stop_vo_node
+from sganvo_ros.ros.node_settings import bag_topic_parameters
 
 
 def _checkpoint(path: str, work: Path) -> tuple[Path, str]:
@@ -167,7 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         synthesize(work / "kitti", "00", 20, parse_size(args.size), 0)
         frames = list(open_stereo_source(work / "kitti", "00"))
         recorder = OutputRecorder()
-        node = start_vo_node({"checkpoint": checkpoint, "status_period": 1.0}, work / "node.log")
+        parameters = {"checkpoint": checkpoint, "status_period": 1.0, **bag_topic_parameters()}
+        node = start_vo_node(parameters, work / "node.log")
         try:
             sender = StereoSender(
                 rclpy.create_node("bench_sender", context=recorder.context), frames

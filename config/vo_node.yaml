@@ -1,24 +1,32 @@
 # vo_node parameters: ros2 run sganvo_ros vo_node --ros-args --params-file config/vo_node.yaml
-# Every key below is a parameter with the default shown; delete a line to keep its default.
-# Parameters are read once at start-up (read-only afterwards); a bad value stops the node with
-# one "error:" line naming it, and an unknown (misspelt) key is warned about and ignored.
+# Every key below is a parameter with the default shown, except the four input topics, which
+# this file maps to the KITTI bag names; delete a line to keep its default.
+# A bad value stops the node with one "error:" line naming it, and an unknown (misspelt) key
+# is warned about and ignored. Keys marked [live] can be set while the node runs
+# (ros2 param set /vo_node depth_every 5); a value out of its [range] or of the wrong type
+# is refused with the reason. The others are read-only after start-up.
 /**:
   ros__parameters:
     # --- model ---------------------------------------------------------------------------
     checkpoint: ""            # .pt from sganvo-train; "" = the shipped sganvo_ros/models/sganvo_lite.pt
     device: "cpu"             # torch device: cpu, cuda, cuda:1, ...
-    torch_threads: 0          # CPU threads for torch; 0 = all cores but one, which is left to
-                              # the executor and DDS (more threads starve them on small machines)
+    torch_threads: 0          # [0, 1024] CPU threads for torch; 0 = all cores but one, which is
+                              # left to the executor and DDS (more starve them on small machines)
 
-    # --- inputs (rectified stereo; names of the common kitti2bag converters) ---------------
+    # --- inputs (rectified stereo) ---------------------------------------------------------
+    # The defaults are relative, rtabmap's names: left/image_rect, right/image_rect,
+    # left/camera_info, right/camera_info (a namespace or --remap moves them). Here they are
+    # the names of the common kitti2bag converters, which sganvo-kitti2bag writes. For a bag
+    # of KITTI's grayscale set (sganvo-kitti2bag --cameras gray) use camera_gray_left and
+    # camera_gray_right in place of camera_color_left and camera_color_right.
     left_image_topic: "/kitti/camera_color_left/image_rect"         # rgb8/bgr8/mono8/rgba8/bgra8
     right_image_topic: "/kitti/camera_color_right/image_rect"
     left_camera_info_topic: "/kitti/camera_color_left/camera_info"  # K of the left camera
     right_camera_info_topic: "/kitti/camera_color_right/camera_info"  # P[0,3] = -fx * baseline
-    pairing_tolerance: 0.01   # s: largest left/right stamp difference that still makes a pair
+    pairing_tolerance: 0.01   # [live, 0..1 s] largest left/right stamp difference of a pair
     qos_reliability: "best_effort"  # input QoS: best_effort (sensor data, default) or reliable
-    qos_depth: 5              # input QoS history depth
-    # Without CameraInfo the node parks the newest pair and waits, unless these are set:
+    qos_depth: 5              # [1, 1000] input QoS history depth
+    # Without CameraInfo the node parks the newest pair and waits, unless these are set [live]:
     fallback_intrinsics: [0.0, 0.0, 0.0, 0.0]  # fx, fy, cx, cy at the image size; all four 0 =
                               # wait; anything else needs fx, fy in [1e-3, 1e6] px, cx, cy >= 0
     fallback_baseline: 0.0    # m; 0 = wait for the right CameraInfo, else within [1e-3, 100] m
@@ -27,42 +35,62 @@
     odom_frame: "odom"        # odometry origin = base_frame at the first image
     base_frame: "base_link"   # child frame of odom and of the Odometry twist
     camera_frame: ""          # left optical frame of depth/image; "" = the left image's frame_id
+    # The camera mount T_base_camera: looked up in TF (base_frame -> the camera frame, as a
+    # URDF's robot_state_publisher gives it) at the first frame; these parameters are the
+    # fallback when TF has none within camera_tf_timeout, or tf2_ros is missing.
     base_to_camera_translation: [0.0, 0.0, 0.0]  # T_base_camera translation, m
     base_to_camera_rotation: [-0.5, 0.5, -0.5, 0.5]  # T_base_camera quaternion x, y, z, w:
                               # this default is an optical camera looking along base +x
-    publish_tf: true          # broadcast odom -> base_frame (and base -> camera, static); needs
+    publish_tf: true          # broadcast odom -> base_frame at each left image stamp; needs
                               # tf2_ros, warns once when it cannot be imported
+    publish_camera_tf: false  # broadcast base_frame -> camera (static) from base_to_camera_*,
+                              # and look nothing up; off, so a URDF's camera keeps one parent
+    camera_tf_timeout: 0.2    # [0, 10] s to wait for base -> camera in TF at the first frame
 
     # --- odometry --------------------------------------------------------------------------
-    reset_every: -1           # zero the recurrent state every k frames; -1 = the model's window
+    reset_every: -1           # [>= -1] zero the recurrent state every k frames; -1 = the window
                               # N (the paper), 0 = never. The previous image is kept across a
                               # reset, so the motion between the two frames around it is kept.
-    refine_iterations: 20     # Gauss-Newton steps per pyramid level (at most) of the photometric
-                              # refinement of each frame's motion under the network's depth;
-                              # 0 = the pose network's motion as it is
-    refine_levels: 3          # pyramid levels of that refinement
-    refine_finest_level: 1    # last level aligned: 1 = half size (10 frames/s on 2 CPU cores),
-                              # 0 = full size (about 60 ms more a frame there, a little better)
-    stereo_depth: true        # correct the network's depth wherever stereo block matching of the
+    refine_iterations: 20     # [live, 0..1000] Gauss-Newton steps per level (at most) of the
+                              # photometric refinement of each frame's motion under the
+                              # network's depth; 0 = the pose network's motion as it is
+    refine_levels: 3          # [live, 1..8] pyramid levels of that refinement
+    refine_finest_level: 1    # [live, 0..refine_levels - 1] last level aligned: 1 = half size
+                              # (10 frames/s on 2 CPU cores), 0 = full size (about 60 ms more a
+                              # frame there, a little better)
+    stereo_depth: true        # [live] correct the network's depth wherever stereo matching of the
                               # pair measures disparity (beyond the paper, which uses the right
                               # camera for training only); false = the network's depth alone
-    path_max_length: 1000     # poses kept in the path message; 0 = all
+    path_max_length: 1000     # [live, >= 0] poses kept in the path message; 0 = all
     trajectory_file: ""       # KITTI-format camera trajectory for sganvo-eval ("" = none), written
                               # at shutdown (SIGINT or SIGTERM); the 13-number indexed form if
                               # frames were dropped or failed
     # Covariance (diagonal, per frame): these standard deviations, multiplied by
     # max(1, stereo residual / stereo_residual_reference), where the stereo residual is the mean
     # |I_left - I_right warped by the left disparity| (intensities in [0, 1]). The pose
-    # covariance is the sum of the per-frame ones since the reset (a random walk).
-    step_translation_stddev: 0.05   # m per frame
-    step_rotation_stddev: 0.005     # rad per frame
-    stereo_residual_reference: 0.1
+    # covariance is the sum of the per-frame ones since the reset (a random walk). [live]
+    step_translation_stddev: 0.05   # [1e-6, 100] m per frame
+    step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame
+    stereo_residual_reference: 0.1  # [1e-6, 1]
+    # Lost tracking [live]: a frame no motion explains is published as the held pose with a
+    # covariance of 1e9 (unknown to a filter), and leaves path, trajectory, depth and TF out;
+    # its motion does not enter the pose chain and the next frame is measured against the last
+    # tracked one, so tracking comes back by itself (or at ~/reset). A tracked frame's residuals
+    # stay far below these (about 0.01 on clean images; a brightness jump gives 0.35).
+    lost_stereo_residual: 0.3       # [1e-3, 1] mean |I_left - I_right warped|; 1 = never
+    lost_photometric_residual: 0.2  # [1e-3, 1] mean |I_t - I_t-1 warped| after the refinement
+    lost_cost_growth: 2.0           # [>= 1] refinement diverged: it ended above this x its start
 
     # --- depth output (REP-118: 32FC1 metres at the network size) --------------------------
-    publish_depth: true       # depth/image and depth/camera_info
-    depth_every: 1            # publish depth for every k-th processed frame
+    publish_depth: true       # [live] depth/image and depth/camera_info
+    depth_every: 1            # [live, >= 1] publish depth for every k-th processed frame
 
     # --- status ----------------------------------------------------------------------------
-    status_period: 1.0        # s between ~/status messages (diagnostic_msgs/DiagnosticArray)
-    log_period: 10.0          # s between status log lines
-    warn_period: 5.0          # s: at most one warning per kind of bad input in this time
+    status_period: 1.0        # [0.01, 3600] s between /diagnostics messages (DiagnosticArray)
+    log_period: 10.0          # [live, 0.01..86400] s between status log lines
+    warn_period: 5.0          # [live, 0..3600] s: at most one warning per kind of bad input
+    # /diagnostics levels [live]: ERROR for 10 s after an internal error; WARN while pairs wait
+    # for CameraInfo, while tracking is lost, for 10 s after a failed frame, and past these:
+    stale_input_s: 1.0        # [0.01, 3600] s without a stereo pair (from the start: none yet)
+    warn_drop_rate: 0.5       # [0, 1] share of the last 10 s of input dropped; 1 = never
+    warn_stereo_residual: 0.2 # [1e-3, 1] stereo residual of the last frame

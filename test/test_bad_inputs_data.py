@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from bad_input_testkit import BadInput, assert_refused, cases
+from kitti_testkit import gray_sequence, raw_drive
 
 from sganvo_ros.data.kitti2bag import main as kitti2bag
 from sganvo_ros.data.synth import main as synth
@@ -34,11 +35,13 @@ def _convert(damage: Callable[[Path], None], *extra: str) -> Callable[[Path], li
     return build
 
 
-def _calib_value(key: str, index: int, value: str) -> Callable[[Path], None]:
+def _calib_value(
+    key: str, index: int, value: str, line: int | None = None
+) -> Callable[[Path], None]:
     def damage(folder: Path) -> None:
         path = folder / "calib.txt"
         lines = path.read_text().splitlines()
-        number = CALIB_LINES[key] - 1
+        number = (line or CALIB_LINES[key]) - 1
         name, _, numbers = lines[number].partition(":")
         fields = numbers.split()
         fields[index] = value
@@ -116,7 +119,145 @@ KITTI2BAG = [
     BadInput("start-time-nan", _convert(lambda _: None, "--start-time", "nan"), "--start-time"),
     BadInput("start-time-beyond-stamps", _convert(lambda _: None, "--start-time", "3e9"), "times"),
     BadInput("out-is-a-file", _out_is_a_file, "taken"),
+    BadInput(
+        "odometry-root-without-sequence",
+        lambda tmp: [str(_sequence(tmp).parents[1]), "--out", str(tmp / "out")],
+        "--sequence",
+    ),
+    BadInput(
+        "cameras-gray-without-image_0", _convert(lambda _: None, "--cameras", "gray"), "image_0"
+    ),
 ]
+
+
+def _gray(damage: Callable[[Path], None]) -> Callable[[Path], list[str]]:
+    """Return a ``build`` that damages a fresh grayscale sequence, then converts it."""
+
+    def build(tmp: Path) -> list[str]:
+        damage(gray_sequence(tmp / "kitti", 3, (32, 16)))
+        return [str(tmp / "kitti"), "--sequence", "00", "--out", str(tmp / "out")]
+
+    return build
+
+
+def _raw(damage: Callable[[Path], None], *extra: str) -> Callable[[Path], list[str]]:
+    """Return a ``build`` that damages a fresh raw drive (``damage(drive)``), then converts it."""
+
+    def build(tmp: Path) -> list[str]:
+        drive = raw_drive(tmp / "raw", 3)
+        damage(drive)
+        return [str(drive), "--out", str(tmp / "out"), *extra]
+
+    return build
+
+
+def _edit_line(relative: str, number: int, text: str) -> Callable[[Path], None]:
+    """Replace line ``number`` (from 1) of ``relative``, from the drive folder, with ``text``."""
+
+    def damage(drive: Path) -> None:
+        path = drive / relative
+        lines = path.read_text().splitlines()
+        lines[number - 1] = text
+        path.write_text("\n".join(lines) + "\n")
+
+    return damage
+
+
+def _remove(relative: str) -> Callable[[Path], None]:
+    return lambda drive: (drive / relative).unlink()
+
+
+CAM_TO_CAM = "../calib_cam_to_cam.txt"
+P_RECT_03 = 34  # raw_drive's line of P_rect_03 (2 header lines, 8 a camera)
+SHORT_OXTS = "49.0 8.4 116.4 0 0 0\n"
+
+GRAY_AND_RAW = [
+    BadInput(
+        "gray-calib-negative-baseline",
+        _gray(_calib_value("P1", 3, "20", line=2)),
+        "calib.txt:2: P1",
+    ),
+    BadInput("gray-calib-without-P0", _gray(_write("calib.txt", "P1: " + "1 " * 12 + "\n")), "P0"),
+    BadInput("raw-with-sequence", _raw(lambda _: None, "--sequence", "00"), "--sequence"),
+    BadInput("raw-with-start-time", _raw(lambda _: None, "--start-time", "5"), "--start-time"),
+    BadInput(
+        "raw-timestamp-not-a-time",
+        _raw(_edit_line("image_02/timestamps.txt", 2, "13:02:25")),
+        "image_02/timestamps.txt:2",
+    ),
+    BadInput(
+        "raw-timestamp-backwards",
+        _raw(_edit_line("image_02/timestamps.txt", 3, "2011-09-26 13:02:25.0")),
+        "image_02/timestamps.txt:3",
+    ),
+    BadInput(
+        "raw-timestamps-short",
+        _raw(_write("image_02/timestamps.txt", "2011-09-26 13:02:25.0\n")),
+        "timestamps.txt",
+    ),
+    BadInput("raw-no-timestamps", _raw(_remove("image_02/timestamps.txt")), "timestamps.txt"),
+    BadInput("raw-no-cam-to-cam", _raw(_remove(CAM_TO_CAM)), "calib_cam_to_cam.txt"),
+    BadInput(
+        "raw-cam-to-cam-not-utf8", _raw(_append(CAM_TO_CAM, b"\xff\n")), "calib_cam_to_cam.txt"
+    ),
+    BadInput(
+        "raw-cam-to-cam-without-P_rect_03",
+        _raw(_edit_line(CAM_TO_CAM, P_RECT_03, "")),
+        "calib_cam_to_cam.txt: missing P_rect_03",
+    ),
+    BadInput(
+        "raw-cam-to-cam-not-a-number",
+        _raw(_edit_line(CAM_TO_CAM, P_RECT_03, "P_rect_03: 1 2 x")),
+        f"calib_cam_to_cam.txt:{P_RECT_03}",
+    ),
+    BadInput(
+        "raw-cam-to-cam-nan",
+        _raw(_edit_line(CAM_TO_CAM, P_RECT_03, "P_rect_03: " + "nan " * 12)),
+        f"calib_cam_to_cam.txt:{P_RECT_03}: P_rect_03",
+    ),
+    BadInput(
+        "raw-cam-to-cam-negative-baseline",
+        _raw(_edit_line(CAM_TO_CAM, P_RECT_03, "P_rect_03: 20 0 16 9 0 20 8 0 0 0 1 0")),
+        f"calib_cam_to_cam.txt:{P_RECT_03}: P_rect_03 gives a stereo baseline",
+    ),
+    BadInput(
+        "raw-R_rect-not-a-rotation",
+        _raw(_edit_line(CAM_TO_CAM, 9, "R_rect_00: 2 0 0 0 1 0 0 0 1")),
+        "calib_cam_to_cam.txt:9: R_rect_00",
+    ),
+    BadInput(
+        "raw-image-not-S_rect",
+        _raw(_image("image_03/data/0000000001.png", 40, 20)),
+        "0000000001.png",
+    ),
+    BadInput("raw-image-not-png", _raw(_write("image_02/data/0000000002.png", b"junk")), ".png"),
+    BadInput(
+        "raw-velo-to-cam-not-a-rotation",
+        _raw(_edit_line("../calib_velo_to_cam.txt", 2, "R: 0 0 0 0 0 0 0 0 0")),
+        "calib_velo_to_cam.txt:2: R",
+    ),
+    BadInput(
+        "raw-oxts-short",
+        _raw(_write("oxts/data/0000000001.txt", SHORT_OXTS)),
+        "0000000001.txt:1",
+    ),
+    BadInput(
+        "raw-oxts-not-on-earth",
+        _raw(_write("oxts/data/0000000001.txt", "95 8.4 116.4 0 0 0" + " 0" * 24 + "\n")),
+        "0000000001.txt:1: latitude 95",
+    ),
+    BadInput(
+        "raw-oxts-yaw-nan",
+        _raw(_write("oxts/data/0000000001.txt", "49 8.4 116.4 0 0 nan" + " 0" * 24 + "\n")),
+        "0000000001.txt:1: yaw",
+    ),
+    BadInput("raw-oxts-missing", _raw(_remove("oxts/data/0000000002.txt")), "0000000002.txt"),
+]
+
+
+@cases(GRAY_AND_RAW)
+def test_gray_and_raw_kitti2bag_refuses(case, tmp_path, capsys):
+    assert_refused(kitti2bag, case, tmp_path, capsys)
 
 
 @cases(KITTI2BAG)

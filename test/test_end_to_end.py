@@ -17,6 +17,7 @@ import rclpy
 from vo_testkit import (
     Recorder,
     Spinner,
+    bag_topic_arguments,
     isolate_ros,
     make_checkpoint,
     synthetic_bag,
@@ -55,7 +56,8 @@ def test_played_bag_gives_the_offline_trajectory_without_drops(tmp_path):
     node = subprocess.Popen(
         [sys.executable, "-m", "sganvo_ros.ros.node", "--ros-args"]
         + ["-p", f"checkpoint:={checkpoint}", "-p", f"trajectory_file:={trajectory}"]
-        + ["-p", "status_period:=0.2", "-p", "qos_reliability:=reliable"],
+        + ["-p", "status_period:=0.2", "-p", "qos_reliability:=reliable"]
+        + bag_topic_arguments(),
         env=env,
         stderr=node_log,
         stdout=node_log,

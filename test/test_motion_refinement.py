@@ -1,5 +1,7 @@
 """Photometric motion refinement on a synthetic drive with its ground-truth depth."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -7,6 +9,7 @@ import torch
 from sganvo_ros.data import KittiSequence
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.geometry import invert_pose, mat_to_pose_vec, pose_vec_to_mat
+from sganvo_ros.vo import motion_refinement
 from sganvo_ros.vo.motion_refinement import RefinementConfig, photometric_error, refine_motion
 
 
@@ -44,8 +47,9 @@ def test_recovers_the_true_motion_from_a_perturbed_start(pairs):
         noise = torch.cat([torch.randn(3, generator=generator) * 0.15,
                            torch.randn(3, generator=generator) * 0.02])  # fmt: skip
         start = pose_vec_to_mat(noise) @ truth
-        refined, kept = refine_motion(previous, current, depth, start, k, RefinementConfig())
-        assert kept
+        result = refine_motion(previous, current, depth, start, k, RefinementConfig())
+        refined = result.motion
+        assert result.kept and result.end_cost < result.start_cost
         start_t, start_r = _error(start, truth)
         end_t, end_r = _error(refined, truth)
         assert end_t < 0.05 and end_t < start_t / 3
@@ -55,20 +59,51 @@ def test_recovers_the_true_motion_from_a_perturbed_start(pairs):
 def test_keeps_the_start_unless_the_photometric_error_falls(pairs):
     previous, current, depth, k, truth = pairs[0]
     cfg = RefinementConfig()
-    refined, kept = refine_motion(previous, current, depth, truth, k, cfg)
+    result = refine_motion(previous, current, depth, truth, k, cfg)
     before = photometric_error(previous, current, depth, truth, k, cfg)
-    after = photometric_error(previous, current, depth, refined, k, cfg)
-    assert after <= before
-    if not kept:
-        assert torch.equal(refined, truth)
+    after = photometric_error(previous, current, depth, result.motion, k, cfg)
+    assert after <= before and result.start_cost == before
+    if not result.kept:
+        assert torch.equal(result.motion, truth)
+
+
+def test_a_diverging_refinement_is_reported_and_the_start_kept(pairs, monkeypatch):
+    """Increments that move the frame out of view: the end cost says so, the start stays."""
+    previous, current, depth, k, truth = pairs[0]
+    away = pose_vec_to_mat(torch.tensor([50.0, 0.0, 0.0, 0.0, 0.0, 0.0])).double()
+    monkeypatch.setattr(motion_refinement, "_gauss_newton_step", lambda *args: away)
+    result = refine_motion(previous, current, depth, truth, k, RefinementConfig(iterations=2))
+    assert not result.kept and result.motion is truth
+    assert result.end_cost == math.inf > result.start_cost
+    assert result.residual == pytest.approx(
+        motion_refinement._photometric(previous, current, depth, truth, k, RefinementConfig())[1]
+    )
+
+
+def test_the_residual_is_the_mean_absolute_difference_and_grows_with_a_wrong_motion(pairs):
+    previous, current, depth, k, truth = pairs[0]
+    cfg = RefinementConfig(iterations=0)
+    right = refine_motion(previous, current, depth, truth, k, cfg).residual
+    shifted = pose_vec_to_mat(torch.tensor([0.5, 0.0, 0.0, 0.0, 0.05, 0.0])) @ truth
+    wrong = refine_motion(previous, current, depth, shifted, k, cfg).residual
+    assert 0 < right < 0.05 and wrong > 2 * right
+    brighter = (current + 0.3).clamp(max=1.0)
+    assert refine_motion(previous, brighter, depth, truth, k, cfg).residual > 0.2
+
+
+def test_no_overlap_is_an_infinite_cost_never_a_perfect_fit(pairs):
+    previous, current, depth, k, truth = pairs[0]
+    away = pose_vec_to_mat(torch.tensor([500.0, 0.0, 0.0, 0.0, 0.0, 0.0])) @ truth
+    assert photometric_error(previous, current, depth, away, k, RefinementConfig()) == math.inf
 
 
 def test_zero_iterations_is_the_raw_motion(pairs):
     previous, current, depth, k, truth = pairs[0]
-    refined, kept = refine_motion(
-        previous, current, depth, truth, k, RefinementConfig(iterations=0)
+    result = refine_motion(previous, current, depth, truth, k, RefinementConfig(iterations=0))
+    assert result.motion is truth and not result.kept
+    assert result.end_cost == result.start_cost == photometric_error(
+        previous, current, depth, truth, k, RefinementConfig()
     )
-    assert refined is truth and not kept
 
 
 def test_config_round_trip_and_unknown_keys():

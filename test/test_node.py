@@ -1,5 +1,6 @@
 """vo_node in this process, fed and recorded over DDS (a domain of its own)."""
 
+import dataclasses
 import math
 import threading
 import time
@@ -30,6 +31,7 @@ from vo_testkit import (
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros.conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
 from sganvo_ros.ros.node import NodeSettings, VoNode, main
+from sganvo_ros.ros.node_settings import bag_topic_parameters
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 pytestmark = pytest.mark.ros
@@ -52,7 +54,12 @@ def rig(checkpoint, tmp_path):
     def start(**overrides):
         spinner = Spinner()
         spinners.append(spinner)
-        values = {"checkpoint": str(checkpoint), "status_period": 0.1, **overrides}
+        values = {
+            "checkpoint": str(checkpoint),
+            "status_period": 0.1,
+            **bag_topic_parameters(),
+            **overrides,
+        }
         node = spinner.add(
             VoNode(
                 context=spinner.context,
@@ -548,5 +555,6 @@ def test_shipped_config_documents_every_parameter_with_its_default():
 
     config = Path(__file__).resolve().parents[1] / "config" / "vo_node.yaml"
     parameters = yaml.safe_load(config.read_text())["/**"]["ros__parameters"]
-    assert NodeSettings.from_dict(parameters) == NodeSettings()
+    kitti_inputs = dataclasses.replace(NodeSettings(), **bag_topic_parameters())
+    assert NodeSettings.from_dict(parameters) == kitti_inputs
     assert set(parameters) == set(NodeSettings().to_dict())

@@ -17,6 +17,7 @@ from vo_testkit import (
     Recorder,
     Spinner,
     StereoDriver,
+    bag_topic_arguments,
     isolate_ros,
     make_checkpoint,
     texture_frames,
@@ -61,7 +62,8 @@ def test_a_shutdown_signal_writes_the_trajectory_and_exits_0(checkpoint, tmp_pat
         node = subprocess.Popen(
             [sys.executable, "-m", "sganvo_ros.ros.node", "--ros-args"]
             + ["-p", f"checkpoint:={checkpoint}", "-p", f"trajectory_file:={trajectory}"]
-            + ["-p", "qos_reliability:=reliable", "-p", "publish_depth:=false"],
+            + ["-p", "qos_reliability:=reliable", "-p", "publish_depth:=false"]
+            + bag_topic_arguments(),
             cwd=ROOT,
             stdout=log,
             stderr=log,

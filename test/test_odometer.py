@@ -1,3 +1,5 @@
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -268,3 +270,95 @@ def test_nan_weights_never_give_a_pose():
         with pytest.raises(FrameFailure):
             odometer.step(left, right, INTRINSICS, START_NS + i * PERIOD_NS, BASELINE)
     assert odometer.failed_frames == 3 and odometer.last_stamp_ns is None
+
+
+def _brighter(image: np.ndarray, by: int = 120) -> np.ndarray:
+    return np.clip(image.astype(np.int16) + by, 0, 255).astype(np.uint8)
+
+
+def test_tracked_frames_are_never_lost(drive):
+    texture = _run(Odometer(tiny_model()))
+    mono = _run(Odometer(tiny_model(), OdometerConfig(refine_iterations=0)), FRAMES)
+    odometer = Odometer(tiny_model())
+    synthetic = [
+        odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in drive
+    ]
+    for estimate in texture + mono + synthetic:
+        assert not estimate.tracking_lost, estimate.lost_reason
+    assert texture[0].photometric_residual is None
+    assert all(0 < e.photometric_residual < 0.1 for e in texture[1:] + mono[1:] + synthetic[1:])
+
+
+def test_a_lost_frame_holds_the_pose_and_is_skipped():
+    """Garbage at frame 3: flagged, pose held, and frame 4 goes on as if frame 3 never came."""
+    noise = np.random.default_rng(1).integers(0, 256, FRAMES[0][0].shape, np.uint8)
+    config = OdometerConfig(lost_stereo_residual=0.12)  # tracked: 0.08, a noise right: 0.16
+    clean, lost = Odometer(tiny_model(), config), Odometer(tiny_model(), config)
+    expected = _run(clean, FRAMES[:3])
+    _run(lost, FRAMES[:3])
+    estimate = lost.step(FRAMES[3][0], noise, INTRINSICS, START_NS + 3 * PERIOD_NS, BASELINE)
+    assert estimate.tracking_lost
+    assert estimate.lost_reason.startswith("stereo residual 0.1")
+    assert "> lost_stereo_residual 0.12" in estimate.lost_reason
+    np.testing.assert_array_equal(estimate.t_prev_cur, np.eye(4))
+    np.testing.assert_array_equal(estimate.network_t_prev_cur, np.eye(4))
+    np.testing.assert_array_equal(estimate.t_odom_cam, expected[-1].t_odom_cam)
+    np.testing.assert_array_equal(estimate.pose_covariance, expected[-1].pose_covariance)
+    assert lost.last_stamp_ns == START_NS + 2 * PERIOD_NS
+    clean_next = clean.step(*FRAMES[4], INTRINSICS, START_NS + 4 * PERIOD_NS, BASELINE)
+    lost_next = lost.step(*FRAMES[4], INTRINSICS, START_NS + 4 * PERIOD_NS, BASELINE)
+    assert not lost_next.tracking_lost
+    np.testing.assert_array_equal(lost_next.t_odom_cam, clean_next.t_odom_cam)
+    np.testing.assert_array_equal(lost_next.network_t_odom_cam, clean_next.network_t_odom_cam)
+
+
+def test_a_brightness_jump_is_lost_by_its_photometric_residual():
+    odometer = Odometer(tiny_model())  # the default limits
+    _run(odometer, FRAMES[:2])
+    jump = [_brighter(image) for image in FRAMES[2]]
+    estimate = odometer.step(*jump, INTRINSICS, START_NS + 2 * PERIOD_NS, BASELINE)
+    assert estimate.photometric_residual > 0.2
+    assert estimate.lost_reason.startswith("photometric residual")
+    assert "> lost_photometric_residual 0.2" in estimate.lost_reason
+    # infinite limits turn the tests off (the refinement ran out of view here, too)
+    limits = {"lost_photometric_residual": math.inf, "lost_cost_growth": math.inf}
+    off = Odometer(tiny_model(), OdometerConfig(**limits))
+    _run(off, FRAMES[:2])
+    assert not off.step(*jump, INTRINSICS, START_NS + 2 * PERIOD_NS, BASELINE).tracking_lost
+
+
+def test_a_diverged_refinement_is_lost(monkeypatch):
+    """The refined cost grew past lost_cost_growth times the start's: no motion explains it."""
+    from sganvo_ros.vo import odometer as odometer_module
+    from sganvo_ros.vo.motion_refinement import RefinementResult
+
+    refine = odometer_module.refine_motion
+    growth = {"factor": 1.5}
+
+    def diverging(*args):
+        result = refine(*args)
+        return RefinementResult(
+            result.motion, False, result.start_cost, growth["factor"] * result.start_cost, 0.05
+        )
+
+    monkeypatch.setattr(odometer_module, "refine_motion", diverging)
+    odometer = Odometer(tiny_model())
+    estimates = _run(odometer, FRAMES[:2])
+    assert not estimates[1].tracking_lost  # 1.5 x is within the default 2 x
+    growth["factor"] = 3.0
+    estimate = odometer.step(*FRAMES[2], INTRINSICS, START_NS + 2 * PERIOD_NS, BASELINE)
+    assert estimate.lost_reason.startswith("refinement diverged: photometric cost")
+    np.testing.assert_array_equal(estimate.t_odom_cam, estimates[1].t_odom_cam)
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("lost_stereo_residual", 0.0),
+        ("lost_photometric_residual", float("nan")),
+        ("lost_cost_growth", 0.5),
+    ],
+)
+def test_lost_limits_are_checked(name, value):
+    with pytest.raises(ValueError, match=name):
+        OdometerConfig(**{name: value})

@@ -23,6 +23,7 @@ from sganvo_ros.ros.conversion import (
     rotate_covariance,
     stamp_to_ns,
     transform_msg,
+    transform_to_matrix,
     twist_from_motion,
 )
 
@@ -271,6 +272,7 @@ def test_pose_messages_round_trip_and_odometry_fields():
     assert msg.twist.twist.angular.z == pytest.approx(0.2)
     tf = transform_msg(Header(frame_id="odom"), "base_link", transform)
     assert tf.child_frame_id == "base_link" and tf.transform.translation.y == -2.0
+    np.testing.assert_allclose(transform_to_matrix(tf.transform), transform, atol=1e-12)
 
 
 def test_twist_from_motion_divides_by_dt():

@@ -167,6 +167,16 @@ def stereo_messages(left, right, stamp_ns, intrinsics=INTRINSICS, baseline=BASEL
     )
 
 
+def bag_topic_arguments() -> list[str]:
+    """``-p`` arguments that point a ``vo_node`` process at the bag topics StereoDriver uses."""
+    from sganvo_ros.ros.node_settings import bag_topic_parameters
+
+    arguments = []
+    for name, topic in bag_topic_parameters().items():
+        arguments += ["-p", f"{name}:={topic}"]
+    return arguments
+
+
 class StereoDriver:
     """Reliable publishers on the DESIGN stereo topics, for tests that feed a node."""
 
@@ -205,7 +215,7 @@ class StereoDriver:
 class Recorder:
     """Collects what ``vo_node`` publishes (reliable subscriptions, thread-safe lists)."""
 
-    def __init__(self, node, node_name: str = "/vo_node") -> None:
+    def __init__(self, node) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry, Path
         from rclpy.qos import QoSProfile
@@ -225,7 +235,7 @@ class Recorder:
             ("path", Path, "/path"),
             ("depth", Image, "/depth/image"),
             ("depth_info", CameraInfo, "/depth/camera_info"),
-            ("status", DiagnosticArray, f"{node_name}/status"),
+            ("status", DiagnosticArray, "/diagnostics"),
         ):
             node.create_subscription(msg_type, topic, self._keeper(key), qos)
 
@@ -245,10 +255,16 @@ class Recorder:
             return list(self.messages[key])
 
     def latest_status(self) -> dict[str, str]:
+        """Return the key-values of the latest ``/diagnostics`` status (empty before one)."""
         statuses = self.get("status")
         if not statuses:
             return {}
         return {kv.key: kv.value for kv in statuses[-1].status[0].values}
+
+    def latest_health(self):
+        """Return the latest ``DiagnosticStatus`` (level, name, message, hardware_id) or None."""
+        statuses = self.get("status")
+        return statuses[-1].status[0] if statuses else None
 
 
 def write_texture_bag(path: Path, count: int, storage: str = "mcap") -> Path:
@@ -302,3 +318,55 @@ def damaged_bag(path: Path, frames: int = 25) -> Path:
     struct.pack_into("<I", data, chunks[1] + MCAP_CHUNK_CRC_OFFSET, 0xDEADBEEF)
     file.write_bytes(bytes(data))
     return bag
+
+
+class NodeRig:
+    """In-process ``vo_node``s on the bag topics, each with a StereoDriver and a Recorder."""
+
+    def __init__(self, checkpoint: Path) -> None:
+        self.checkpoint = checkpoint
+        self._spinners: list[Spinner] = []
+        self._threads = torch.get_num_threads()  # vo_node sets it for the whole process
+
+    def start(self, node_kwargs: dict | None = None, **overrides):
+        """Start a node with parameter ``overrides``; return ``(node, driver, recorder)``."""
+        import rclpy
+        from rclpy.parameter import Parameter
+
+        from sganvo_ros.ros.node import VoNode
+        from sganvo_ros.ros.node_settings import bag_topic_parameters
+
+        spinner = Spinner()
+        self._spinners.append(spinner)
+        values = {
+            "checkpoint": str(self.checkpoint),
+            "status_period": 0.1,
+            **bag_topic_parameters(),
+            **overrides,
+        }
+        node = spinner.add(
+            VoNode(
+                context=spinner.context,
+                parameter_overrides=[Parameter(k, value=v) for k, v in values.items()],
+                **(node_kwargs or {}),
+            )
+        )
+        harness = spinner.add(rclpy.create_node("harness", context=spinner.context))
+        driver = StereoDriver(harness)
+        recorder = Recorder(harness)
+        driver.wait_for_subscribers()
+        return node, driver, recorder
+
+    def close(self) -> None:
+        for spinner in self._spinners:
+            spinner.close()
+            assert not spinner.errors, spinner.errors
+        torch.set_num_threads(self._threads)
+
+
+def send_and_wait(driver, recorder, frames, first_index: int = 0, timeout: float = 30.0):
+    """Send stereo ``frames`` (index ``first_index`` on), each after its odometry came back."""
+    for i, (left, right) in enumerate(frames, start=first_index):
+        before = recorder.count("odom")
+        driver.send(left, right, START_NS + i * PERIOD_NS)
+        wait_until(lambda b=before: recorder.count("odom") > b, timeout, f"odometry of frame {i}")

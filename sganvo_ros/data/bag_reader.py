@@ -1,6 +1,8 @@
 """Stream stereo frames out of one rosbag2 (a folder, or a bare ``.mcap`` / ``.db3`` file).
 
-Left and right images are paired by header stamp within a tolerance; the camera model is the
+Without ``topics`` the reader takes DESIGN's colour topics, or the gray ones
+(``/kitti/camera_gray_*``) where the bag has only those; either way it logs which. Left and
+right images are paired by header stamp within a tolerance; the camera model is the
 latest ``CameraInfo`` of each side (intrinsics from the left ``P``, the baseline from the right
 ``P``); the ground truth is the odometry message nearest in stamp, within the same tolerance.
 Only a few messages are held at any time, so memory does not grow with the bag.
@@ -23,6 +25,7 @@ from rosbags.rosbag2.errors import ReaderError
 from rosbags.serde import SerdeError
 
 from sganvo_ros.data import ros_messages as msgs
+from sganvo_ros.data.camera_pair import COLOR, GRAY
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.frame import StereoFrame
 from sganvo_ros.data.kitti import baseline_from_projection
@@ -93,13 +96,13 @@ class StereoBagReader:
         tolerance_s: float = DEFAULT_TOLERANCE_S,
     ) -> None:
         self.path = Path(path)
-        self.topics = topics or StereoTopics()
         self.tolerance_ns = int(round(tolerance_s * 1e9))
         reader = self._open()
         try:
             self.available_topics = bag_topics(reader)
         finally:
             reader.close()
+        self.topics = topics or self._kitti_topics(self.available_topics)
         self.has_ground_truth = self._check_topics(self.available_topics)
 
     def _open(self) -> Reader:
@@ -111,6 +114,14 @@ class StereoBagReader:
         except (FileNotFoundError, *_DAMAGE) as err:
             raise DataError(f"{self.path}: cannot read bag ({err})") from None
         return reader
+
+    def _kitti_topics(self, available: dict[str, str]) -> StereoTopics:
+        """DESIGN's colour topics, or the gray ones where the bag has gray and no colour."""
+        pair = COLOR
+        if COLOR.topics.left_image not in available and GRAY.topics.left_image in available:
+            pair = GRAY
+        LOG.info("%s: reading the %s camera topics", self.path, pair.name)
+        return pair.topics
 
     def _check_topics(self, available: dict[str, str]) -> bool:
         expected = {

@@ -1,5 +1,7 @@
 """KITTI odometry folders: ``sequences/XX/{image_2,image_3,calib.txt,times.txt}`` and poses.
 
+The colour pair (``image_2``/``image_3``, P2/P3) or the grayscale one (``image_0``/``image_1``,
+P0/P1, the 22 GB download most VO users have); ``auto`` takes colour where it exists.
 ``poses/XX.txt`` is optional (sequences 11-21 have none) and so is ``depth_2/`` (only the
 synthetic drives carry it). Left and right images are paired by file number; a number present
 on one side only is dropped and counted in the log. What no rig can have is refused as it is
@@ -19,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from sganvo_ros.data.camera_pair import COLOR, CameraPair, choose_cameras
 from sganvo_ros.data.depth_png import read_depth_png
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.frame import StereoFrame
@@ -41,24 +44,24 @@ def baseline_from_projection(right_projection: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class KittiCalibration:
-    """The rectified colour cameras of ``calib.txt``: P2 (left) and P3 (right)."""
+    """A rectified stereo pair's ``P`` matrices (P2/P3 or P0/P1), both relative to camera 0."""
 
-    p2: np.ndarray
-    p3: np.ndarray
+    p_left: np.ndarray
+    p_right: np.ndarray
 
     @property
     def left_intrinsics(self) -> np.ndarray:
-        return self.p2[:, :3].copy()
+        return self.p_left[:, :3].copy()
 
     @property
     def right_intrinsics(self) -> np.ndarray:
-        return self.p3[:, :3].copy()
+        return self.p_right[:, :3].copy()
 
     @property
     def right_projection(self) -> np.ndarray:
         """The right camera's ``P`` in the ROS form ``[K3 | (Tx, 0, 0)]``, relative to the left."""
         projection = np.hstack([self.right_intrinsics, np.zeros((3, 1))])
-        projection[0, 3] = self.p3[0, 3] - self.p2[0, 3]
+        projection[0, 3] = self.p_right[0, 3] - self.p_left[0, 3]
         return projection
 
     @property
@@ -76,7 +79,7 @@ def read_text(path: Path) -> str:
         raise DataError(f"{path}: not UTF-8 text (byte {err.start})") from None
 
 
-def _check_projection(path: Path, number: int, key: str, matrix: np.ndarray) -> None:
+def check_projection(path: Path, number: int, key: str, matrix: np.ndarray) -> None:
     """Refuse a ``P`` no camera has: zero or negative focal lengths."""
     if not (matrix[0, 0] > 0 and matrix[1, 1] > 0):
         raise DataError(
@@ -85,11 +88,30 @@ def _check_projection(path: Path, number: int, key: str, matrix: np.ndarray) -> 
         )
 
 
-def read_calibration(path: Path) -> KittiCalibration:
-    """Parse ``calib.txt``; only P2 and P3 are required, and every value must be usable.
+def stereo_calibration(
+    path: Path, matrices: dict[str, np.ndarray], lines: dict[str, int], keys: tuple[str, str]
+) -> KittiCalibration:
+    """Return the pair ``keys`` (left, right) of a parsed calibration; refuse a bad baseline."""
+    left_key, right_key = keys
+    missing = [key for key in keys if key not in matrices]
+    if missing:
+        raise DataError(f"{path}: missing {', '.join(missing)}")
+    calibration = KittiCalibration(p_left=matrices[left_key], p_right=matrices[right_key])
+    if not calibration.baseline > 0:
+        raise DataError(
+            f"{path}:{lines[right_key]}: {right_key} gives a stereo baseline of "
+            f"{calibration.baseline:g} m; it needs {right_key}[0,3] - {left_key}[0,3] = "
+            "-fx * baseline < 0 (the right camera right of the left)"
+        )
+    return calibration
+
+
+def read_calibration(path: Path, cameras: CameraPair = COLOR) -> KittiCalibration:
+    """Parse ``calib.txt``; only the pair's P (P2/P3 or P0/P1) is required, all must be usable.
 
     Each line is ``KEY: 12 finite numbers``; every ``P`` needs positive focal lengths, and
-    P3 must sit to the right of P2 (a positive baseline). Errors name the file and line.
+    the right camera must sit to the right of the left (a positive baseline). Errors name the
+    file and line.
     """
     if not path.is_file():
         raise DataError(f"{path.parent}: KITTI sequence folder has no calib.txt")
@@ -110,19 +132,10 @@ def read_calibration(path: Path) -> KittiCalibration:
             raise DataError(f"{path}:{number}: {key} has a value that is not finite")
         matrix = values.reshape(3, 4)
         if key.startswith("P"):
-            _check_projection(path, number, key, matrix)
+            check_projection(path, number, key, matrix)
         matrices[key] = matrix
         lines[key] = number
-    missing = [key for key in ("P2", "P3") if key not in matrices]
-    if missing:
-        raise DataError(f"{path}: missing {', '.join(missing)}")
-    calibration = KittiCalibration(p2=matrices["P2"], p3=matrices["P3"])
-    if not calibration.baseline > 0:
-        raise DataError(
-            f"{path}:{lines['P3']}: P3 gives a stereo baseline of {calibration.baseline:g} m; "
-            "it needs P3[0,3] - P2[0,3] = -fx * baseline < 0 (the right camera right of the left)"
-        )
-    return calibration
+    return stereo_calibration(path, matrices, lines, (f"P{cameras.left}", f"P{cameras.right}"))
 
 
 def write_calibration(path: Path, matrices: dict[str, np.ndarray]) -> None:
@@ -192,31 +205,51 @@ def _numbered_pngs(folder: Path) -> dict[int, Path]:
     return files
 
 
-class KittiSequence:
-    """One sequence of a KITTI odometry root, read lazily frame by frame."""
+def pair_pngs(
+    where: Path, left_folder: str, right_folder: str
+) -> tuple[dict[int, Path], dict[int, Path]]:
+    """Return the numbered PNGs of two folders under ``where``; unpaired numbers are logged."""
+    left, right = _numbered_pngs(where / left_folder), _numbered_pngs(where / right_folder)
+    common = set(left) & set(right)
+    dropped_left, dropped_right = len(left) - len(common), len(right) - len(common)
+    if dropped_left or dropped_right:
+        LOG.warning(
+            "%s: dropped %d left and %d right images without a partner",
+            where,
+            dropped_left,
+            dropped_right,
+        )
+    if not common:
+        raise DataError(f"{where}: no stereo pairs in {left_folder}/ and {right_folder}/")
+    return left, right
 
-    def __init__(self, root: str | Path, sequence: str) -> None:
+
+class KittiSequence:
+    """One sequence of a KITTI odometry root, read lazily frame by frame.
+
+    ``cameras`` is ``auto``, ``color`` or ``gray`` (see :mod:`sganvo_ros.data.camera_pair`);
+    gray images come out as RGB with three equal channels, the network's input.
+    """
+
+    def __init__(self, root: str | Path, sequence: str, cameras: str = "auto") -> None:
         self.root = Path(root)
         self.sequence = sequence
         self.folder = self.root / "sequences" / sequence
         if not self.folder.is_dir():
             raise DataError(f"{self.folder}: no such KITTI sequence folder")
-        self.calibration = read_calibration(self.folder / "calib.txt")
+        self.cameras = choose_cameras(
+            cameras,
+            lambda pair: all(
+                (self.folder / f"image_{n}").is_dir() for n in (pair.left, pair.right)
+            ),
+            str(self.folder),
+        )
+        self.calibration = read_calibration(self.folder / "calib.txt", self.cameras)
         self.times = read_times(self.folder / "times.txt")
-        left = _numbered_pngs(self.folder / "image_2")
-        right = _numbered_pngs(self.folder / "image_3")
+        left, right = pair_pngs(
+            self.folder, f"image_{self.cameras.left}", f"image_{self.cameras.right}"
+        )
         self.numbers = sorted(set(left) & set(right))
-        dropped_left = len(left) - len(self.numbers)
-        dropped_right = len(right) - len(self.numbers)
-        if dropped_left or dropped_right:
-            LOG.warning(
-                "%s: dropped %d left and %d right images without a partner",
-                self.folder,
-                dropped_left,
-                dropped_right,
-            )
-        if not self.numbers:
-            raise DataError(f"{self.folder}: no stereo pairs in image_2/ and image_3/")
         self._left = left
         self._right = right
         self._first_image: tuple[Path, tuple[int, int]] | None = None
@@ -245,7 +278,12 @@ class KittiSequence:
         return len(self.numbers)
 
     def depth(self, position: int) -> np.ndarray | None:
-        """Ground-truth left depth (metres, 0 = none) of a frame, if ``depth_2/`` has it."""
+        """Ground-truth left depth (metres, 0 = none) of a frame, if ``depth_2/`` has it.
+
+        ``depth_2/`` is camera 2's, so the gray pair has none.
+        """
+        if self.cameras is not COLOR:
+            return None
         path = self.folder / "depth_2" / f"{self.numbers[position]:06d}.png"
         return read_depth_png(path) if path.is_file() else None
 

@@ -1,9 +1,11 @@
-"""``sganvo-kitti2bag``: a KITTI odometry sequence -> a ROS 2 Jazzy bag with DESIGN's topics.
+"""``sganvo-kitti2bag``: a KITTI odometry sequence or raw drive -> a ROS 2 Jazzy bag.
 
 Per frame: both ``CameraInfo`` (K, P with the baseline in the right camera's ``P[0,3]``, zero
-D), both rgb8 ``Image`` and, where the sequence has poses, the ground truth as
-``nav_msgs/Odometry``. Stamps are ``times.txt`` (plus ``--start-time``), as header stamps and
-as bag receive times. Bags are written as rosbag2 version 9, the format Jazzy records and plays.
+D), both ``Image`` (rgb8 on ``/kitti/camera_color_*`` for the colour pair, mono8 on
+``/kitti/camera_gray_*`` for the gray one) and, where the source has poses, the ground truth as
+``nav_msgs/Odometry``. Stamps are an odometry sequence's ``times.txt`` (from 0 s, plus
+``--start-time``) or a raw drive's ``timestamps.txt`` (real times), as header stamps and as bag
+receive times. Bags are written as rosbag2 version 9, the format Jazzy records and plays.
 """
 
 from __future__ import annotations
@@ -23,9 +25,11 @@ from tqdm import tqdm
 
 from sganvo_ros.arguments import non_negative_float
 from sganvo_ros.data import ros_messages as msgs
+from sganvo_ros.data.camera_pair import CAMERA_CHOICES, COLOR, CameraPair
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.frame import StereoFrame
 from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.data.kitti_raw import KittiRawDrive, is_raw_drive
 from sganvo_ros.data.topics import StereoTopics
 
 LOG = logging.getLogger(__name__)
@@ -44,17 +48,20 @@ def write_stereo_bag(
     topics: StereoTopics | None = None,
     with_ground_truth: bool = True,
     total: int | None = None,
+    cameras: CameraPair = COLOR,
 ) -> int:
     """Write stereo frames to a new bag at ``out``; return the number of frames written.
 
     ``right_projection`` is the right camera's rectified ``P`` relative to the left
     (``P[0,3] = -fx b``); its 3x3 part is the right ``K``. The left ``K`` and ``P = [K|0]``
     come from each frame. ``with_ground_truth`` adds the odometry topic (frames then need
-    ``gt_pose``). A failure part-way (a damaged image, an interrupt) removes the partial bag,
+    ``gt_pose``). ``cameras`` gives the encoding, the frame ids and the default topics. A
+    failure part-way (a damaged image, an interrupt) removes the partial bag,
     so no bag is left that looks complete and is not.
     """
     out = Path(out)
-    topics = topics or StereoTopics()
+    topics = topics or cameras.topics
+    left_id, right_id = cameras.left_frame_id, cameras.right_frame_id
     if storage not in STORAGES:
         raise DataError(f"unknown bag storage {storage!r} (use {' or '.join(STORAGES)})")
     store = msgs.typestore()
@@ -91,7 +98,7 @@ def write_stereo_bag(
                     "left_info",
                     msgs.CAMERA_INFO,
                     msgs.camera_info_message(
-                        frame.intrinsics, left_projection, width, height, stamp, msgs.LEFT_FRAME_ID
+                        frame.intrinsics, left_projection, width, height, stamp, left_id
                     ),
                 ),
                 (
@@ -103,14 +110,18 @@ def write_stereo_bag(
                         width,
                         height,
                         stamp,
-                        msgs.RIGHT_FRAME_ID,
+                        right_id,
                     ),
                 ),
-                ("left", msgs.IMAGE, msgs.image_message(frame.left, stamp, msgs.LEFT_FRAME_ID)),
+                (
+                    "left",
+                    msgs.IMAGE,
+                    msgs.image_message(frame.left, stamp, left_id, cameras.encoding),
+                ),
                 (
                     "right",
                     msgs.IMAGE,
-                    msgs.image_message(frame.right, stamp, msgs.RIGHT_FRAME_ID),
+                    msgs.image_message(frame.right, stamp, right_id, cameras.encoding),
                 ),
             ]
             if with_ground_truth:
@@ -121,7 +132,7 @@ def write_stereo_bag(
                         "odom",
                         msgs.ODOMETRY,
                         msgs.odometry_message(
-                            frame.gt_pose, stamp, msgs.GROUND_TRUTH_FRAME_ID, msgs.LEFT_FRAME_ID
+                            frame.gt_pose, stamp, msgs.GROUND_TRUTH_FRAME_ID, left_id
                         ),
                     )
                 )
@@ -136,6 +147,14 @@ def write_stereo_bag(
     return written
 
 
+def _check_stamps(path: Path, first_s: float, last_s: float, how: str) -> None:
+    if not 0 <= first_s <= last_s < STAMP_LIMIT_S:
+        raise DataError(
+            f"{path}: stamps from {first_s} to {last_s} s{how} do not fit a ROS stamp, "
+            f"0 to {STAMP_LIMIT_S} s"
+        )
+
+
 def convert(
     root: str | Path,
     sequence: str,
@@ -143,16 +162,16 @@ def convert(
     storage: str = "mcap",
     topics: StereoTopics | None = None,
     start_time_s: float = 0.0,
+    cameras: str = "auto",
 ) -> int:
     """Convert one KITTI sequence; return the number of stereo frames written."""
-    kitti = KittiSequence(root, sequence)
-    first_s = kitti.times[kitti.numbers[0]] + start_time_s
-    last_s = kitti.times[kitti.numbers[-1]] + start_time_s
-    if not 0 <= first_s <= last_s < STAMP_LIMIT_S:
-        raise DataError(
-            f"{kitti.folder / 'times.txt'}: stamps from {first_s} to {last_s} s (with start "
-            f"time {start_time_s} s) do not fit a ROS stamp, 0 to {STAMP_LIMIT_S} s"
-        )
+    kitti = KittiSequence(root, sequence, cameras)
+    _check_stamps(
+        kitti.folder / "times.txt",
+        kitti.times[kitti.numbers[0]] + start_time_s,
+        kitti.times[kitti.numbers[-1]] + start_time_s,
+        f" (with start time {start_time_s} s)",
+    )
     offset_ns = int(round(start_time_s * 1e9))
 
     def shifted() -> Iterable[StereoFrame]:
@@ -168,34 +187,96 @@ def convert(
         topics=topics,
         with_ground_truth=kitti.poses is not None,
         total=len(kitti),
+        cameras=kitti.cameras,
+    )
+
+
+def convert_raw(
+    drive: str | Path,
+    out: str | Path,
+    storage: str = "mcap",
+    topics: StereoTopics | None = None,
+    cameras: str = "auto",
+) -> int:
+    """Convert one KITTI raw ``_sync`` drive, at its real stamps; return the frames written."""
+    raw = KittiRawDrive(drive, cameras)
+    _check_stamps(
+        raw.folder / f"image_{raw.cameras.left:02d}" / "timestamps.txt",
+        raw.stamps_ns[raw.numbers[0]] * 1e-9,
+        raw.stamps_ns[raw.numbers[-1]] * 1e-9,
+        "",
+    )
+    return write_stereo_bag(
+        out,
+        raw.frames(),
+        raw.calibration.stereo.right_projection,
+        storage=storage,
+        topics=topics,
+        with_ground_truth=raw.poses is not None,
+        total=len(raw),
+        cameras=raw.cameras,
     )
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="sganvo-kitti2bag", description="Convert a KITTI odometry sequence to a ROS 2 bag."
+        prog="sganvo-kitti2bag",
+        description="Convert a KITTI odometry sequence or a KITTI raw drive to a ROS 2 bag.",
     )
-    parser.add_argument("root", type=Path, help="KITTI odometry root (holds sequences/, poses/)")
-    parser.add_argument("--sequence", required=True, help="sequence number, e.g. 09")
+    parser.add_argument(
+        "root",
+        type=Path,
+        help="KITTI odometry root (holds sequences/, poses/) or a raw drive folder "
+        "(DATE_drive_XXXX_sync, holds image_0X/data/)",
+    )
+    parser.add_argument("--sequence", help="sequence number of an odometry root, e.g. 09")
     parser.add_argument("--out", required=True, type=Path, help="bag folder to create")
     parser.add_argument("--storage", choices=sorted(STORAGES), default="mcap")
+    parser.add_argument(
+        "--cameras",
+        choices=CAMERA_CHOICES,
+        default="auto",
+        help="the colour pair (2, 3) or the gray one (0, 1); auto: colour where it exists",
+    )
     parser.add_argument(
         "--start-time",
         type=non_negative_float,
         default=0.0,
         metavar="SECONDS",
-        help="added to times.txt for the stamps (default 0)",
+        help="added to an odometry sequence's times.txt for the stamps (default 0)",
     )
     return parser
 
 
+def _convert_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """Convert what ``args.root`` holds: a raw drive, or an odometry root's ``--sequence``."""
+    if is_raw_drive(args.root):
+        if args.sequence is not None:
+            parser.error(f"--sequence: {args.root} is a KITTI raw drive, which has no sequences")
+        if args.start_time:
+            parser.error("--start-time: a KITTI raw drive is stamped with its own timestamps")
+        return convert_raw(args.root, args.out, storage=args.storage, cameras=args.cameras)
+    if args.sequence is None:
+        parser.error(
+            f"--sequence: {args.root} is not a KITTI raw drive (no image_0X/data/), "
+            "so it needs the sequence of an odometry root"
+        )
+    return convert(
+        args.root,
+        args.sequence,
+        args.out,
+        storage=args.storage,
+        start_time_s=args.start_time,
+        cameras=args.cameras,
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        count = convert(
-            args.root, args.sequence, args.out, storage=args.storage, start_time_s=args.start_time
-        )
+        count = _convert_args(parser, args)
     except DataError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -19,10 +19,8 @@ IMAGE = "sensor_msgs/msg/Image"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 ODOMETRY = "nav_msgs/msg/Odometry"
 
-# Frame ids written by sganvo-kitti2bag: the cameras' optical frames, and the ground truth as
-# the left camera's pose in the first left camera frame (KITTI's convention).
-LEFT_FRAME_ID = "camera_color_left"
-RIGHT_FRAME_ID = "camera_color_right"
+# The frame of sganvo-kitti2bag's ground truth: the left camera's pose in the first left
+# camera frame (KITTI's convention). The cameras' frame ids are their pair's (camera_pair.py).
 GROUND_TRUTH_FRAME_ID = "world"
 
 _CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
@@ -46,16 +44,27 @@ def stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def image_message(image: np.ndarray, stamp: int, frame_id: str) -> Any:
-    """``sensor_msgs/Image`` rgb8 from an ``HxWx3`` uint8 RGB array."""
+def image_message(image: np.ndarray, stamp: int, frame_id: str, encoding: str = "rgb8") -> Any:
+    """``sensor_msgs/Image`` rgb8, or mono8, from an ``HxWx3`` uint8 RGB array.
+
+    mono8 takes a grey image read as RGB (three equal channels); a colour one is refused, so
+    colour is never dropped unseen.
+    """
     height, width = image.shape[:2]
+    if encoding == "mono8":
+        grey = image[..., 0]
+        if not (np.array_equal(grey, image[..., 1]) and np.array_equal(grey, image[..., 2])):
+            raise DataError(f"{frame_id}: a colour image cannot be written as mono8")
+        image = grey
+    elif encoding != "rgb8":
+        raise DataError(f"{frame_id}: cannot write encoding {encoding!r} (use rgb8 or mono8)")
     return typestore().types[IMAGE](
         header=_header(stamp, frame_id),
         height=height,
         width=width,
-        encoding="rgb8",
+        encoding=encoding,
         is_bigendian=0,
-        step=3 * width,
+        step=_CHANNELS[encoding] * width,
         data=np.ascontiguousarray(image, dtype=np.uint8).reshape(-1),
     )
 

@@ -1,12 +1,14 @@
 """``sganvo-eval run``: the odometer over a bag or KITTI sequence, then its scores.
 
 It steps :class:`~sganvo_ros.vo.odometer.Odometer` (the node's inference path) frame by frame
-and writes into ``--out``: ``trajectory.txt`` (KITTI form, the left camera in the first
-frame's camera frame), ``times.txt`` (a line per trajectory pose, seconds from the first
-frame), ``depth/NNNNNN.png`` (KITTI 16-bit depth PNGs at the network size),
-``metrics.json`` and, with ground truth, ``gt.txt`` and ``top_view.png``. Odometry is
-scored when the source has ground-truth poses; depth when it is a KITTI root whose
-sequence has ``depth_2/`` (the synthetic drives). The files appear only when the run
+over a bag, a KITTI odometry sequence or a KITTI raw drive, colour or gray (``--cameras``;
+gray enters the network as three equal channels), and writes into ``--out``:
+``trajectory.txt`` (KITTI form, the left camera in the first frame's camera frame),
+``times.txt`` (a line per trajectory pose, seconds from the first frame),
+``depth/NNNNNN.png`` (KITTI 16-bit depth PNGs at the network size), ``metrics.json`` and,
+with ground truth, ``gt.txt`` and ``top_view.png``. Odometry is scored when the source has
+ground-truth poses; depth when it is a KITTI root whose colour sequence has ``depth_2/``
+(the synthetic drives). The files appear only when the run
 succeeds: a run that fails part-way leaves ``--out`` as it was.
 
 A frame the odometer fails on (:class:`~sganvo_ros.vo.odometer.FrameFailure`: a non-finite
@@ -145,9 +147,20 @@ def summary_table(report: dict) -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", required=True, type=Path, help="model checkpoint .pt")
     parser.add_argument(
-        "--bag", required=True, type=Path, help="rosbag2 (folder, .mcap, .db3) or KITTI root"
+        "--bag",
+        required=True,
+        type=Path,
+        help="rosbag2 (folder, .mcap, .db3), KITTI odometry root or KITTI raw drive folder",
     )
     parser.add_argument("--sequence", help="sequence of a KITTI root, e.g. 09")
+    parser.add_argument(
+        "--cameras",
+        # camera_pair.CAMERA_CHOICES; spelt out so the light subcommands never load OpenCV
+        choices=("auto", "color", "gray"),
+        default="auto",
+        help="KITTI's colour pair (2, 3; /kitti/camera_color_* in a bag) or gray pair (0, 1; "
+        "/kitti/camera_gray_*); auto: colour where it exists",
+    )
     parser.add_argument("--out", type=Path, help="output folder (default runs/eval_<name>)")
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
     parser.add_argument(
@@ -231,12 +244,12 @@ def _step_source(
     from sganvo_ros.vo.odometer import FrameFailure
 
     kitti = (
-        KittiSequence(args.bag, args.sequence)
+        KittiSequence(args.bag, args.sequence, args.cameras)
         if args.sequence is not None and is_kitti_root(args.bag)
         else None
     )
     result = OdometerPass()
-    source = open_stereo_source(args.bag, args.sequence)
+    source = open_stereo_source(args.bag, args.sequence, cameras=args.cameras)
     for position, frame in enumerate(tqdm(source, desc=f"odometry {name}", unit="frame")):
         if not result.frames:
             result.first_stamp_ns = frame.stamp_ns

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, PoseStamped, TransformStamped
+from geometry_msgs.msg import Pose, PoseStamped, Transform, TransformStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -284,6 +284,12 @@ def transform_msg(header: Header, child_frame: str, transform: np.ndarray) -> Tr
     r = msg.transform.rotation
     r.x, r.y, r.z, r.w = (float(v) for v in rotation_to_quaternion(transform[:3, :3]))
     return msg
+
+
+def transform_to_matrix(transform: Transform) -> np.ndarray:
+    """Inverse of :func:`transform_msg`'s transform: a TF lookup as a 4x4 ``T_parent_child``."""
+    t, r = transform.translation, transform.rotation
+    return extrinsic_matrix([t.x, t.y, t.z], [r.x, r.y, r.z, r.w])
 
 
 def rotation_vector(rotation: np.ndarray) -> np.ndarray:

@@ -43,6 +43,7 @@ from sganvo_ros.evaluate.run import score_odometry, summary_table, write_traject
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros.conversion import image_to_array, stamp_to_ns
 from sganvo_ros.ros.node import resolve_checkpoint
+from sganvo_ros.ros.node_settings import bag_topic_parameters
 
 LOG = logging.getLogger("sganvo_ros.ros.demo")
 DEPTH_PNGS = 4
@@ -63,7 +64,7 @@ class OutputRecorder:
     publishes is what is recorded.
     """
 
-    def __init__(self, node_name: str = "vo_node", depth: bool = True) -> None:
+    def __init__(self, depth: bool = True) -> None:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("sganvo_recorder", context=self.context)
@@ -74,7 +75,7 @@ class OutputRecorder:
         if depth:
             self.node.create_subscription(Image, "/depth/image", self._keeper("depth"), qos)
         self.node.create_subscription(
-            DiagnosticArray, f"/{node_name}/status", self._keeper("status"), qos
+            DiagnosticArray, "/diagnostics", self._keeper("status"), qos
         )
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
@@ -103,7 +104,7 @@ class OutputRecorder:
             return list(self.received[key])
 
     def status(self) -> dict[str, str]:
-        """Return the latest ``~/status`` key-values (empty before the first)."""
+        """Return the latest ``/diagnostics`` key-values (empty before the first)."""
         statuses = self.get("status")
         if not statuses:
             return {}
@@ -205,6 +206,7 @@ def run_demo(args: argparse.Namespace) -> dict:
             # every frame of the bag must reach the node, for its index to match the truth
             "qos_reliability": "reliable",
             "qos_depth": 10,
+            **bag_topic_parameters(),
         },
         out / "work" / "vo_node.log",
     )

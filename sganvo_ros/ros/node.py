@@ -8,12 +8,16 @@ network runs, older pairs are overwritten (counted as ``dropped_busy``) rather t
 so the output lags the camera by at most one frame. A bad message is counted under its
 reason, warned about at most once per ``warn_period`` per reason, and never raises out of
 a callback; a frame whose estimate is not finite is counted as failed and publishes nothing.
+A frame that lost tracking publishes only its odometry: the held pose with a covariance of
+``LOST_VARIANCE`` (a filter such as robot_localization then gives it no weight).
 SIGINT and SIGTERM both stop the node cleanly, writing ``trajectory_file``.
 
-Outputs (relative names): ``odom``, ``path``, ``depth/image``, ``depth/camera_info``,
-``~/status`` (``diagnostic_msgs/DiagnosticArray``), service ``~/reset``
-(``std_srvs/Trigger``), TF ``odom -> base_link`` with ``publish_tf``. Every data output
-carries the stamp of the left image it came from.
+Outputs (relative names): ``odom``, ``path``, ``depth/image``, ``depth/camera_info``;
+health on ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, levels in
+:mod:`~sganvo_ros.ros.node_status`), service ``~/reset``
+(``std_srvs/Trigger``), TF ``odom -> base_link`` with ``publish_tf`` (the camera mount:
+:mod:`~sganvo_ros.ros.transforms`). Every data output carries the stamp of the left image
+it came from. The tunables (``live`` in :class:`NodeSettings`) can be set at run time.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, fields
+from collections.abc import Callable
+from dataclasses import Field, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -37,9 +42,10 @@ import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -53,7 +59,6 @@ from sganvo_ros.ros.conversion import (
     camera_info_baseline,
     camera_info_intrinsics,
     camera_to_base,
-    extrinsic_matrix,
     image_to_rgb,
     intrinsics_to_camera_info,
     ns_to_stamp,
@@ -61,11 +66,16 @@ from sganvo_ros.ros.conversion import (
     pose_stamped_msg,
     rotate_covariance,
     stamp_to_ns,
-    transform_msg,
     twist_from_motion,
 )
-from sganvo_ros.ros.node_settings import NodeSettings, resolve_checkpoint, typed_like
+from sganvo_ros.ros.node_settings import (
+    NodeSettings,
+    parameter_descriptor,
+    resolve_checkpoint,
+    typed_like,
+)
 from sganvo_ros.ros.node_status import NodeStatus, diagnostic_status
+from sganvo_ros.ros.transforms import RobotTransforms, Tf2, load_tf2
 from sganvo_ros.stop_signals import StopSignals
 from sganvo_ros.vo.odometer import (
     FrameFailure,
@@ -76,6 +86,7 @@ from sganvo_ros.vo.odometer import (
 from sganvo_ros.vo.stereo_sync import LatestMailbox, StereoPairer
 
 SIGNAL_POLL_S = 0.1  # the spin loop looks for a shutdown signal this often
+LOST_VARIANCE = 1e9  # odometry covariance diagonal of a lost frame: "unknown" to a filter
 
 
 @dataclass
@@ -91,19 +102,19 @@ class _Frame:
     sequence: int  # stereo pairs formed before this one (minus the origin: its frame index)
 
 
-def _load_tf_broadcasters():
-    """``(TransformBroadcaster, StaticTransformBroadcaster)`` or None without tf2_ros."""
-    try:
-        from tf2_ros import StaticTransformBroadcaster, TransformBroadcaster
-    except ImportError:
-        return None
-    return TransformBroadcaster, StaticTransformBroadcaster
+def _default(setting: Field) -> Any:
+    if setting.default_factory is dataclasses.MISSING:
+        return setting.default
+    return setting.default_factory()
 
 
 class VoNode(Node):
     """Stereo images in; odometry, path, depth and status out."""
 
-    def __init__(self, **node_kwargs: Any) -> None:
+    def __init__(
+        self, tf2_loader: Callable[[], Tf2 | None] = load_tf2, **node_kwargs: Any
+    ) -> None:
+        """``tf2_loader`` gives tf2_ros's pieces (tests inject stand-ins); the rest go to Node."""
         super().__init__("vo_node", **node_kwargs)
         self.settings = self._declare_settings()
         s = self.settings
@@ -113,7 +124,6 @@ class VoNode(Node):
         torch.set_num_threads(s.torch_threads or max(1, (os.cpu_count() or 1) - 1))
         checkpoint = resolve_checkpoint(s.checkpoint)
         self.odometer = Odometer.from_checkpoint(checkpoint, s.device, s.odometer_config())
-        self.t_base_cam = extrinsic_matrix(s.base_to_camera_translation, s.base_to_camera_rotation)
         self._status = NodeStatus(s.warn_period)
         self._lock = threading.Lock()  # calibration and pairing state
         self._odometer_lock = threading.Lock()  # odometer, path and trajectory
@@ -130,14 +140,18 @@ class VoNode(Node):
         self._trajectory: list[tuple[int, np.ndarray]] = []
         self._last_log = time.monotonic()
 
+        self._transforms = RobotTransforms(self, s, tf2_loader())
         self._create_interfaces()
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._worker = threading.Thread(target=self._work, name="vo_worker", daemon=True)
         self._worker.start()
         height, width = self.odometer.network_height, self.odometer.network_width
         self.get_logger().info(
             f"loaded {checkpoint} ({width}x{height}, reset every "
             f"{self.odometer.reset_every or 'never'}) on {s.device}; "
-            f"left {s.left_image_topic}, right {s.right_image_topic}"
+            f"left {self.resolve_topic_name(s.left_image_topic)}, "
+            f"right {self.resolve_topic_name(s.right_image_topic)}"
         )
 
     def _create_interfaces(self) -> None:
@@ -157,38 +171,67 @@ class VoNode(Node):
         self._path_pub = self.create_publisher(PathMsg, "path", 10)
         self._depth_pub = self.create_publisher(Image, "depth/image", 10)
         self._depth_info_pub = self.create_publisher(CameraInfo, "depth/camera_info", 10)
-        self._status_pub = self.create_publisher(DiagnosticArray, "~/status", 10)
+        self._status_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_timer(s.status_period, self._publish_status)
-        self._tf = None
-        self._static_tf = None
-        self._static_sent = False
-        if s.publish_tf:
-            broadcasters = _load_tf_broadcasters()
-            if broadcasters is None:
-                self.get_logger().warning(
-                    "publish_tf is set but tf2_ros cannot be imported: no TF is broadcast"
-                )
-            else:
-                self._tf = broadcasters[0](self)
-                self._static_tf = broadcasters[1](self)
 
     # ---- parameters ---------------------------------------------------------------------
 
     def _declare_settings(self) -> NodeSettings:
-        """Declare every parameter (typed by its default) and check the values."""
+        """Declare every parameter (typed by its default), check the values, then describe them.
+
+        Declared plain at first: rclpy refuses a value outside a declared range with an
+        exception of its own, where :class:`NodeSettings` names every bad value in one line.
+        The ranges and read-only flags go on once the values are known to be good.
+        """
         values = {}
         for f in fields(NodeSettings):
-            default = (
-                f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
-            )
-            descriptor = ParameterDescriptor(
-                description=f.metadata["doc"], read_only=True, dynamic_typing=True
-            )
-            value = self.declare_parameter(f.name, default, descriptor).value
-            values[f.name] = typed_like(f.name, default, value)
+            plain = ParameterDescriptor(description=f.metadata["doc"], dynamic_typing=True)
+            value = self.declare_parameter(f.name, _default(f), plain).value
+            values[f.name] = typed_like(f.name, _default(f), value)
         self._warn_unknown_parameters()
-        return NodeSettings.from_dict(values)
+        settings = NodeSettings.from_dict(values)
+        for f in fields(NodeSettings):
+            self.set_descriptor(f.name, parameter_descriptor(f))
+        return settings
+
+    def _settings_with(self, parameters: list[Parameter]) -> NodeSettings:
+        """Return the settings with ``parameters`` set; ValueError naming a bad value."""
+        defaults = NodeSettings()
+        names = {f.name for f in fields(NodeSettings)}
+        changes = {
+            p.name: typed_like(p.name, getattr(defaults, p.name), p.value)
+            for p in parameters
+            if p.name in names  # rclpy's own, such as use_sim_time, are not ours to judge
+        }
+        settings = dataclasses.replace(self.settings, **changes)
+        settings.odometer_config()  # OdometerConfig's own checks
+        return settings
+
+    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Refuse a run-time change that the start-up checks would refuse, with their reason.
+
+        rclpy has refused read-only parameters and values out of a declared range by now.
+        """
+        try:
+            self._settings_with(parameters)
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        """Hand accepted changes to their users; the worker sees them from its next frame."""
+        settings = self._settings_with(parameters)
+        with self._odometer_lock:
+            if settings.odometer_config() != self.odometer.config:
+                self.odometer.reconfigure(settings.odometer_config())
+            self._path = deque(self._path, maxlen=settings.path_max_length or None)
+            self.settings = settings
+        with self._lock:
+            self._pairer.tolerance_ns = int(round(settings.pairing_tolerance * 1e9))
+        self._status.warn_period_s = settings.warn_period
+        changed = ", ".join(f"{p.name}={p.value!r}" for p in parameters)
+        self.get_logger().info(f"parameters set at run time: {changed}")
 
     def _warn_unknown_parameters(self) -> None:
         """Warn about each given parameter nobody declared: a misspelt name is otherwise lost.
@@ -259,7 +302,7 @@ class VoNode(Node):
                 f"{right.shape[1]}x{right.shape[0]} differ in size; pair dropped",
             )
             return
-        self._status.count("pairs")
+        self._status.pair_formed(frame_id)
         with self._lock:
             self._sequence += 1
             sequence = self._sequence - 1
@@ -313,6 +356,7 @@ class VoNode(Node):
         except MessageError as err:
             self._reject(f"bad_{err.reason}", str(err))
             return
+        self._status.waiting_for_camera_info(calibration is None)
         if calibration is None:
             with self._lock:
                 replaced = self._waiting is not None
@@ -372,29 +416,42 @@ class VoNode(Node):
                 self._reject("failed_frames", str(err))
                 return
             self._publish(frame, estimate)
-        self._status.processed(time.perf_counter() - start, estimate.stereo_measured)
+        # The frame first: a status published in between never counts a loss it cannot show.
+        self._status.processed(time.perf_counter() - start, estimate)
+        if estimate.tracking_lost:
+            self._reject(
+                "lost_frames",
+                f"tracking lost at {frame.stamp_ns} ns: {estimate.lost_reason}; pose held",
+            )
 
     def _publish(self, frame: _Frame, estimate: OdometryEstimate) -> None:
         s = self.settings
         stamp = ns_to_stamp(frame.stamp_ns)
         camera_frame = s.camera_frame or frame.frame_id or "camera_optical_frame"
         odom_header = Header(stamp=stamp, frame_id=s.odom_frame)
-        t_odom_base = camera_to_base(estimate.t_odom_cam, self.t_base_cam)
-        r_base_cam = self.t_base_cam[:3, :3]
-        step_base = camera_to_base(estimate.t_prev_cur, self.t_base_cam)
+        t_base_cam = self._transforms.base_to_camera(camera_frame, stamp)
+        t_odom_base = camera_to_base(estimate.t_odom_cam, t_base_cam)
+        r_base_cam = t_base_cam[:3, :3]
+        step_base = camera_to_base(estimate.t_prev_cur, t_base_cam)
         linear, angular = twist_from_motion(step_base, estimate.dt_s)
         dt2 = (estimate.dt_s or 1.0) ** 2
+        pose_covariance = rotate_covariance(estimate.pose_covariance, r_base_cam)
+        twist_covariance = rotate_covariance(estimate.step_covariance, r_base_cam) / dt2
+        if estimate.tracking_lost:  # the held pose and zero twist, marked unknown
+            pose_covariance = twist_covariance = LOST_VARIANCE * np.eye(6)
         self._odom_pub.publish(
             odometry_msg(
                 odom_header,
                 s.base_frame,
                 t_odom_base,
-                rotate_covariance(estimate.pose_covariance, r_base_cam),
+                pose_covariance,
                 linear,
                 angular,
-                rotate_covariance(estimate.step_covariance, r_base_cam) / dt2,
+                twist_covariance,
             )
         )
+        if estimate.tracking_lost:
+            return  # no path, trajectory, depth or TF from a frame no motion explains
         self._path.append(pose_stamped_msg(odom_header, t_odom_base))
         self._path_pub.publish(PathMsg(header=odom_header, poses=list(self._path)))
         self._trajectory.append((frame.sequence - self._origin, estimate.t_odom_cam))
@@ -405,14 +462,7 @@ class VoNode(Node):
             self._depth_info_pub.publish(
                 intrinsics_to_camera_info(estimate.intrinsics, width, height, depth_header)
             )
-        if self._tf is not None:
-            self._tf.sendTransform(transform_msg(odom_header, s.base_frame, t_odom_base))
-            if not self._static_sent:
-                static_header = Header(stamp=stamp, frame_id=s.base_frame)
-                self._static_tf.sendTransform(
-                    transform_msg(static_header, camera_frame, self.t_base_cam)
-                )
-                self._static_sent = True
+        self._transforms.publish_odometry(stamp, t_odom_base)
 
     def _reset_odometry(self, counter: str, origin: int | None = None) -> None:
         """Start a new trajectory at pair ``origin``, default the next one (odometer lock held)."""
@@ -441,13 +491,26 @@ class VoNode(Node):
             self.get_logger().warning(warning)
 
     def status(self) -> dict[str, float]:
-        """Return what ``~/status`` publishes (:meth:`NodeStatus.values`)."""
+        """Return the key-values ``/diagnostics`` publishes (:meth:`NodeStatus.values`)."""
         return self._status.values()
 
     def _publish_status(self) -> None:
+        """Publish the health on ``/diagnostics``, named after the node, for its camera.
+
+        ``hardware_id`` is the left camera's optical frame (``camera_frame``, else the left
+        image's frame_id; the left image topic until the first pair), as camera drivers name
+        their device, so two cameras' odometry nodes tell apart in rqt_robot_monitor.
+        """
+        s = self.settings
         values = self.status()
-        name = f"{self.get_fully_qualified_name()}: visual odometry"
-        status = diagnostic_status(values, name, self.settings.device)
+        name = f"{self.get_fully_qualified_name().lstrip('/')}: visual odometry"
+        hardware_id = (
+            s.camera_frame
+            or self._status.camera_frame
+            or self.resolve_topic_name(s.left_image_topic)
+        )
+        problems = self._status.problems(s, self.resolve_topic_name)
+        status = diagnostic_status(values, problems, name, hardware_id)
         self._status_pub.publish(
             DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status])
         )

@@ -2,18 +2,21 @@
 
 The node declares a ROS parameter per field (typed by its default), so ``--params-file``
 and ``-p`` reach it; the dataclass checks every value at once and names the bad ones, so a
-bad start is one clear line.
+bad start is one clear line. A field's ``bounds`` become its descriptor's range, and a
+``live`` one (a tunable) can be set at run time, through the same checks.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field, fields
+import sys
+from dataclasses import Field, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.validate_topic_name import validate_topic_name
 
@@ -27,7 +30,6 @@ from sganvo_ros.ros.conversion import (
 )
 from sganvo_ros.vo.odometer import OdometerConfig
 
-_TOPICS = StereoTopics()
 TOPIC_PARAMETERS = (
     "left_image_topic",
     "right_image_topic",
@@ -36,8 +38,15 @@ TOPIC_PARAMETERS = (
 )
 UNSET_INTRINSICS = [0.0, 0.0, 0.0, 0.0]  # fallback_intrinsics: wait for CameraInfo
 
-def _doc(text: str) -> dict[str, Any]:
-    return {"metadata": {"doc": text}}
+INT_MAX = 2**63 - 1  # "no upper bound" of an IntegerRange
+FLOAT_MAX = sys.float_info.max  # "no upper bound" of a FloatingPointRange (inf is out)
+
+
+def _doc(
+    text: str, bounds: tuple[float, float] | None = None, live: bool = False
+) -> dict[str, Any]:
+    """Field metadata: the doc, the inclusive ``bounds`` of a number, settable at run time."""
+    return {"metadata": {"doc": text, "bounds": bounds, "live": live}}
 
 
 @dataclass(frozen=True)
@@ -47,28 +56,30 @@ class NodeSettings:
     checkpoint: str = field(default="", **_doc("model checkpoint; empty = the shipped model"))
     device: str = field(default="cpu", **_doc("torch device: cpu, cuda, cuda:1, ..."))
     torch_threads: int = field(
-        default=0, **_doc("CPU threads for torch; 0 = all cores but one (left to ROS)")
+        default=0, **_doc("CPU threads for torch; 0 = all cores but one (left to ROS)", (0, 1024))
     )
-    left_image_topic: str = field(default=_TOPICS.left_image, **_doc("left rectified image"))
-    right_image_topic: str = field(default=_TOPICS.right_image, **_doc("right rectified image"))
-    left_camera_info_topic: str = field(default=_TOPICS.left_info, **_doc("left CameraInfo"))
+    left_image_topic: str = field(default="left/image_rect", **_doc("left rectified image"))
+    right_image_topic: str = field(default="right/image_rect", **_doc("right rectified image"))
+    left_camera_info_topic: str = field(default="left/camera_info", **_doc("left CameraInfo"))
     right_camera_info_topic: str = field(
-        default=_TOPICS.right_info, **_doc("right CameraInfo (its P gives the baseline)")
+        default="right/camera_info", **_doc("right CameraInfo (its P gives the baseline)")
     )
     pairing_tolerance: float = field(
-        default=0.01, **_doc("max left/right stamp difference of a stereo pair, s")
+        default=0.01,
+        **_doc("max left/right stamp difference of a stereo pair, s", (0.0, 1.0), live=True),
     )
     qos_reliability: str = field(
         default="best_effort", **_doc("input QoS: best_effort (sensor data) or reliable")
     )
-    qos_depth: int = field(default=5, **_doc("input QoS history depth"))
+    qos_depth: int = field(default=5, **_doc("input QoS history depth", (1, 1000)))
     odom_frame: str = field(default="odom", **_doc("odometry frame (REP-105)"))
     base_frame: str = field(default="base_link", **_doc("robot base frame (REP-105)"))
     camera_frame: str = field(
         default="", **_doc("left optical frame; empty = the left image's frame_id")
     )
     base_to_camera_translation: list[float] = field(
-        default_factory=lambda: [0.0, 0.0, 0.0], **_doc("T_base_camera translation, m")
+        default_factory=lambda: [0.0, 0.0, 0.0],
+        **_doc("T_base_camera translation, m, when TF has no base -> camera"),
     )
     base_to_camera_rotation: list[float] = field(
         default_factory=lambda: [
@@ -77,44 +88,127 @@ class NodeSettings:
         **_doc("T_base_camera rotation quaternion x, y, z, w (default: forward optical)"),
     )
     publish_tf: bool = field(default=True, **_doc("broadcast odom -> base_frame (tf2_ros)"))
+    publish_camera_tf: bool = field(
+        default=False,
+        **_doc("broadcast base -> camera from base_to_camera_* (static); off: look it up in TF"),
+    )
+    camera_tf_timeout: float = field(
+        default=0.2, **_doc("s to wait for base -> camera in TF at the first frame", (0.0, 10.0))
+    )
     reset_every: int = field(
-        default=-1, **_doc("reset the recurrent state every k frames; -1 = model window, 0 never")
+        default=-1,
+        **_doc(
+            "reset the recurrent state every k frames; -1 = model window, 0 never", (-1, INT_MAX)
+        ),
     )
     refine_iterations: int = field(
-        default=20, **_doc("photometric refinement iterations per level; 0 = raw network motion")
+        default=20,
+        **_doc(
+            "photometric refinement iterations per level; 0 = raw network motion",
+            (0, 1000),
+            live=True,
+        ),
     )
-    refine_levels: int = field(default=3, **_doc("pyramid levels of the motion refinement"))
+    refine_levels: int = field(
+        default=3, **_doc("pyramid levels of the motion refinement", (1, 8), live=True)
+    )
     refine_finest_level: int = field(
-        default=1, **_doc("last refinement level: 0 = full size, 1 = half size (faster)")
+        default=1,
+        **_doc(
+            "last refinement level: 0 = full size, 1 = half size (faster)", (0, 7), live=True
+        ),
     )
     stereo_depth: bool = field(
-        default=True, **_doc("correct the network's depth by stereo matching (beyond the paper)")
+        default=True,
+        **_doc("correct the network's depth by stereo matching (beyond the paper)", live=True),
     )
-    path_max_length: int = field(default=1000, **_doc("poses kept in path; 0 = all"))
-    publish_depth: bool = field(default=True, **_doc("publish depth/image and camera_info"))
-    depth_every: int = field(default=1, **_doc("publish depth for every k-th frame"))
+    path_max_length: int = field(
+        default=1000, **_doc("poses kept in path; 0 = all", (0, INT_MAX), live=True)
+    )
+    publish_depth: bool = field(
+        default=True, **_doc("publish depth/image and camera_info", live=True)
+    )
+    depth_every: int = field(
+        default=1, **_doc("publish depth for every k-th frame", (1, INT_MAX), live=True)
+    )
     trajectory_file: str = field(
         default="", **_doc("KITTI-format camera trajectory written on shutdown; empty = none")
     )
     fallback_intrinsics: list[float] = field(
         default_factory=lambda: list(UNSET_INTRINSICS),
-        **_doc("fx, fy, cx, cy at the image size when no CameraInfo came; all four 0 = wait"),
+        **_doc(
+            "fx, fy, cx, cy at the image size when no CameraInfo came; all four 0 = wait",
+            live=True,
+        ),
     )
     fallback_baseline: float = field(
-        default=0.0, **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait")
+        default=0.0,
+        **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait", live=True),
     )
     step_translation_stddev: float = field(
-        default=0.05, **_doc("per-frame translation std-dev, m, of the covariance")
+        default=0.05,
+        **_doc("per-frame translation std-dev, m, of the covariance", (1e-6, 100.0), live=True),
     )
     step_rotation_stddev: float = field(
-        default=0.005, **_doc("per-frame rotation std-dev, rad, of the covariance")
+        default=0.005,
+        **_doc("per-frame rotation std-dev, rad, of the covariance", (1e-6, 10.0), live=True),
     )
     stereo_residual_reference: float = field(
-        default=0.1, **_doc("stereo photometric residual above which covariance inflates")
+        default=0.1,
+        **_doc(
+            "stereo photometric residual above which covariance inflates", (1e-6, 1.0), live=True
+        ),
     )
-    status_period: float = field(default=1.0, **_doc("seconds between ~/status messages"))
-    log_period: float = field(default=10.0, **_doc("seconds between status log lines"))
-    warn_period: float = field(default=5.0, **_doc("min seconds between warnings per reason"))
+    lost_stereo_residual: float = field(
+        default=0.3,
+        **_doc("tracking lost above this stereo residual; 1 = never", (1e-3, 1.0), live=True),
+    )
+    lost_photometric_residual: float = field(
+        default=0.2,
+        **_doc(
+            "tracking lost above this mean |I_t - I_t-1 warped| after refinement; 1 = never",
+            (1e-3, 1.0),
+            live=True,
+        ),
+    )
+    lost_cost_growth: float = field(
+        default=2.0,
+        **_doc(
+            "tracking lost when the refinement ends at more than this times its start cost",
+            (1.0, FLOAT_MAX),
+            live=True,
+        ),
+    )
+    status_period: float = field(
+        default=1.0, **_doc("seconds between /diagnostics messages", (0.01, 3600.0))
+    )
+    log_period: float = field(
+        default=10.0, **_doc("seconds between status log lines", (0.01, 86400.0), live=True)
+    )
+    warn_period: float = field(
+        default=5.0,
+        **_doc("min seconds between warnings per reason", (0.0, 3600.0), live=True),
+    )
+    stale_input_s: float = field(
+        default=1.0,
+        **_doc(
+            "diagnostics WARN after this many s without a stereo pair", (0.01, 3600.0), live=True
+        ),
+    )
+    warn_drop_rate: float = field(
+        default=0.5,
+        **_doc(
+            "diagnostics WARN above this share of input dropped in the last 10 s; 1 = never",
+            (0.0, 1.0),
+            live=True,
+        ),
+    )
+    warn_stereo_residual: float = field(
+        default=0.2,
+        **_doc(
+            "diagnostics WARN above this stereo residual of the last frame", (1e-3, 1.0), live=True
+        ),
+    )
 
     def __post_init__(self) -> None:
         bad = {name: want for name, (ok, want) in self._checks().items() if not ok}
@@ -127,15 +221,15 @@ class NodeSettings:
     def _checks(self) -> dict[str, tuple[bool, str]]:
         """``name: (valid, what a valid value is)`` of every parameter with a constraint."""
         return {
-            "pairing_tolerance": (0 <= self.pairing_tolerance < math.inf, "finite, >= 0 s"),
+            **self._bound_checks(),
             "qos_reliability": (
                 self.qos_reliability in ("best_effort", "reliable"),
                 "best_effort or reliable",
             ),
-            "qos_depth": (self.qos_depth >= 1, ">= 1"),
-            "path_max_length": (self.path_max_length >= 0, ">= 0"),
-            "depth_every": (self.depth_every >= 1, ">= 1"),
-            "torch_threads": (self.torch_threads >= 0, ">= 0"),
+            "refine_finest_level": (
+                self.refine_finest_level < self.refine_levels,
+                "below refine_levels",
+            ),
             "base_to_camera_translation": (
                 _finite_numbers(self.base_to_camera_translation, 3),
                 "3 finite numbers x, y, z",
@@ -156,14 +250,19 @@ class NodeSettings:
                 or BASELINE_RANGE_M[0] <= self.fallback_baseline <= BASELINE_RANGE_M[1],
                 f"0 = unset, or [{BASELINE_RANGE_M[0]:g}, {BASELINE_RANGE_M[1]:g}] m",
             ),
-            "status_period": (0 < self.status_period < math.inf, "finite, > 0 s"),
-            "log_period": (0 < self.log_period < math.inf, "finite, > 0 s"),
-            "warn_period": (0 <= self.warn_period < math.inf, "finite, >= 0 s"),
             **{
                 name: (_is_topic_name(getattr(self, name)), "a valid ROS topic name")
                 for name in TOPIC_PARAMETERS
             },
         }
+
+    def _bound_checks(self) -> dict[str, tuple[bool, str]]:
+        checks = {}
+        for f in fields(self):
+            if f.metadata["bounds"] is not None:
+                low, high = f.metadata["bounds"]
+                checks[f.name] = (low <= getattr(self, f.name) <= high, _bounds_text(low, high))
+        return checks
 
     @property
     def fallback_k(self) -> np.ndarray | None:
@@ -193,6 +292,9 @@ class NodeSettings:
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,
+            lost_stereo_residual=self.lost_stereo_residual,
+            lost_photometric_residual=self.lost_photometric_residual,
+            lost_cost_growth=self.lost_cost_growth,
         )
 
 
@@ -217,6 +319,40 @@ def _is_topic_name(name: str) -> bool:
     except InvalidTopicNameException:
         return False
     return True
+
+
+def _bounds_text(low: float, high: float) -> str:
+    return f">= {low:g}" if high in (INT_MAX, FLOAT_MAX) else f"in [{low:g}, {high:g}]"
+
+
+def parameter_descriptor(setting: Field) -> ParameterDescriptor:
+    """Describe a setting to ROS: its doc, its range, read-only unless it is live.
+
+    Typing stays dynamic so that YAML's ``1`` may set a float; :func:`typed_like` checks it.
+    """
+    descriptor = ParameterDescriptor(
+        description=setting.metadata["doc"],
+        read_only=not setting.metadata["live"],
+        dynamic_typing=True,
+    )
+    if setting.metadata["bounds"] is not None:
+        low, high = setting.metadata["bounds"]
+        if setting.type == "float":
+            descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
+        else:
+            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+    return descriptor
+
+
+def bag_topic_parameters(topics: StereoTopics | None = None) -> dict[str, str]:
+    """Return the input-topic parameters that point ``vo_node`` at a bag's (KITTI's) topics."""
+    topics = topics or StereoTopics()
+    return {
+        "left_image_topic": topics.left_image,
+        "right_image_topic": topics.right_image,
+        "left_camera_info_topic": topics.left_info,
+        "right_camera_info_topic": topics.right_info,
+    }
 
 
 def resolve_checkpoint(name: str) -> Path:

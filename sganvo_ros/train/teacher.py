@@ -82,7 +82,7 @@ class OdometerTeacher:
                 depth = disparity_to_depth(
                     torch.from_numpy(fused_px)[None, None], k[0, 0], float(baseline[b])
                 )
-                motion, kept = refine_motion(
+                refined = refine_motion(
                     source.detach().float().cpu()[None],
                     left[None],
                     depth,
@@ -90,8 +90,8 @@ class OdometerTeacher:
                     k,
                     self.refinement,
                 )
-                if kept:
-                    pose_vec[b, t] = mat_to_pose_vec(motion[None].float())[0]
+                if refined.kept:
+                    pose_vec[b, t] = mat_to_pose_vec(refined.motion[None].float())[0]
                     pose_mask[b, t] = 1.0
         device = left_seq.device
         return DistillationTargets(

@@ -7,7 +7,9 @@ A few Gauss-Newton steps of direct image alignment (as in DSO and D3VO), started
 network's motion and using the network's own depth of the current frame, find the motion
 that best explains the two images under that depth. The network gives the starting point
 (large motions, low texture) and the metric depth (so the scale); the alignment gives the
-precision. The refined motion is kept only when it lowers the photometric error.
+precision. The refined motion is kept only when it lowers the photometric error; the costs
+before and after, and the residual left, come back with it, so the odometer can tell a frame
+no motion explains (lost tracking) from one the alignment merely failed to improve.
 
 Coarse to fine over an image pyramid, on grey images, with Huber weights so occlusions and
 moving objects count less. The Jacobian is analytic, for a left perturbation
@@ -16,6 +18,7 @@ moving objects count less. The Jacobian is analytic, for a left perturbation
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,6 +79,38 @@ def _pyramid(image: torch.Tensor, levels: int) -> list[torch.Tensor]:
     return out
 
 
+@dataclass(frozen=True)
+class RefinementResult:
+    """The motion to use and what the alignment saw; costs are :func:`photometric_error`'s."""
+
+    motion: torch.Tensor  # [4, 4]: the refined motion when kept, else the start
+    kept: bool  # the refinement lowered the cost and ``motion`` is its result
+    start_cost: float  # of the start; inf when no pixel of it overlaps the previous image
+    end_cost: float  # of the refined motion, kept or not (= start_cost when turned off)
+    residual: float  # mean |I_t - I_{t-1}(warp)| in [0, 1] under ``motion``; inf: no overlap
+
+
+def _photometric(
+    previous: torch.Tensor,
+    current: torch.Tensor,
+    depth: torch.Tensor,
+    t_prev_cur: torch.Tensor,
+    intrinsics: torch.Tensor,
+    config: RefinementConfig,
+) -> tuple[float, float]:
+    """``(mean Huber cost, mean absolute residual)`` over valid pixels; inf, inf when none."""
+    pose = t_prev_cur[None].to(depth.dtype)
+    warped, valid = inverse_warp(_grey(previous), depth, pose, intrinsics[None])
+    valid = valid * (depth < config.max_depth_m).to(valid.dtype)
+    count = float(valid.sum())
+    if count == 0:
+        return math.inf, math.inf  # nothing of the current frame lands in the previous one
+    residual = (warped - _grey(current)).abs()
+    delta = config.huber_delta
+    cost = torch.where(residual < delta, 0.5 * residual**2, delta * (residual - 0.5 * delta))
+    return float((cost * valid).sum()) / count, float((residual * valid).sum()) / count
+
+
 def photometric_error(
     previous: torch.Tensor,
     current: torch.Tensor,
@@ -84,14 +119,12 @@ def photometric_error(
     intrinsics: torch.Tensor,
     config: RefinementConfig,
 ) -> float:
-    """Mean Huber cost of ``|I_t - I_{t-1}(warp)|`` over valid pixels (grey, full size)."""
-    pose = t_prev_cur[None].to(depth.dtype)
-    warped, valid = inverse_warp(_grey(previous), depth, pose, intrinsics[None])
-    valid = valid * (depth < config.max_depth_m).to(valid.dtype)
-    residual = (warped - _grey(current)).abs()
-    delta = config.huber_delta
-    cost = torch.where(residual < delta, 0.5 * residual**2, delta * (residual - 0.5 * delta))
-    return float((cost * valid).sum() / valid.sum().clamp_min(1.0))
+    """Mean Huber cost of ``|I_t - I_{t-1}(warp)|`` over valid pixels (grey, full size).
+
+    Infinite when no pixel is valid: a motion that moves the frame out of view explains
+    nothing, and must never pass as a perfect fit.
+    """
+    return _photometric(previous, current, depth, t_prev_cur, intrinsics, config)[0]
 
 
 def _gauss_newton_step(
@@ -146,16 +179,19 @@ def refine_motion(
     t_prev_cur: torch.Tensor,
     intrinsics: torch.Tensor,
     config: RefinementConfig,
-) -> tuple[torch.Tensor, bool]:
-    """Refine ``t_prev_cur`` ``[4, 4]``; returns it and whether the refinement was kept.
+) -> RefinementResult:
+    """Refine ``t_prev_cur`` ``[4, 4]``: the motion to use, whether refined, and its costs.
 
-    A kept refinement comes back as float64.
+    A kept refinement comes back as float64; with ``iterations = 0`` the start comes back
+    as it is, with its cost and residual.
     ``previous``/``current``: ``[1, 3, H, W]`` in [0, 1]; ``depth``: ``[1, 1, H, W]`` metres
     of the current frame; ``intrinsics``: ``[3, 3]`` at that size.
     """
+    start_cost, start_residual = _photometric(
+        previous, current, depth, t_prev_cur, intrinsics, config
+    )
     if config.iterations == 0:
-        return t_prev_cur, False
-    start_cost = photometric_error(previous, current, depth, t_prev_cur, intrinsics, config)
+        return RefinementResult(t_prev_cur, False, start_cost, start_cost, start_residual)
     previous_grey, current_grey = _grey(previous), _grey(current)
     sources = []
     for image in _pyramid(previous_grey, config.levels):
@@ -178,7 +214,7 @@ def refine_motion(
             estimate = update @ estimate
             if (update - torch.eye(4, dtype=update.dtype)).abs().max() < config.converged:
                 break
-    end_cost = photometric_error(previous, current, depth, estimate, intrinsics, config)
+    end_cost, end_residual = _photometric(previous, current, depth, estimate, intrinsics, config)
     if end_cost < start_cost:
-        return estimate, True
-    return t_prev_cur, False
+        return RefinementResult(estimate, True, start_cost, end_cost, end_residual)
+    return RefinementResult(t_prev_cur, False, start_cost, end_cost, start_residual)

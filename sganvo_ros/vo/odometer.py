@@ -22,6 +22,13 @@ map the right image onto the left one; the mean absolute residual of that warp g
 depth, and with it the metric scale of the motion, is unreliable. It inflates the reported
 covariance (see :class:`OdometerConfig`). Without a right image the depth, and with it the
 metric scale, is the network's alone, as in the paper's monocular test set-up.
+
+Lost tracking: a frame whose stereo residual or photometric residual (after the refinement)
+is far out, or whose refinement diverged, comes back flagged (``lost_reason``) with the pose
+held (an identity step) and is skipped like a failed frame: the recurrent state, the previous
+image and the stamp stay those of the last tracked frame, so one garbage frame costs no
+motion, and the next frame is measured against the last image that was understood. Tracking
+comes back by itself at the first frame that matches that image again (or after ``reset()``).
 """
 
 from __future__ import annotations
@@ -45,7 +52,7 @@ from sganvo_ros.geometry import (
 )
 from sganvo_ros.model import SGANVO
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
-from sganvo_ros.vo.motion_refinement import RefinementConfig, refine_motion
+from sganvo_ros.vo.motion_refinement import RefinementConfig, RefinementResult, refine_motion
 from sganvo_ros.vo.stereo_depth import StereoDepthFusion
 
 
@@ -83,6 +90,12 @@ class OdometerConfig:
 
     ``stereo_depth``: fuse stereo block matching into the network's depth when a right
     image is given (beyond the paper; false = the network's depth alone).
+
+    Lost tracking (``inf`` turns a test off): ``lost_stereo_residual`` and
+    ``lost_photometric_residual`` bound the mean absolute stereo and temporal residuals
+    (intensities in [0, 1]; a tracked frame stays far below: about 0.01 on the synthetic
+    drive, whereas a brightness jump gives 0.35), and ``lost_cost_growth`` the ratio of the
+    refined photometric cost to the start's above which the refinement diverged.
     """
 
     reset_every: int = -1
@@ -94,6 +107,9 @@ class OdometerConfig:
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
+    lost_stereo_residual: float = 0.3
+    lost_photometric_residual: float = 0.2
+    lost_cost_growth: float = 2.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.stereo_depth, bool):
@@ -110,6 +126,11 @@ class OdometerConfig:
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
+        for name in ("lost_stereo_residual", "lost_photometric_residual"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0 (inf = off), got {getattr(self, name)}")
+        if not self.lost_cost_growth >= 1:
+            raise ValueError(f"lost_cost_growth must be >= 1, got {self.lost_cost_growth}")
 
     def refinement(self) -> RefinementConfig:
         return RefinementConfig(
@@ -138,6 +159,8 @@ class OdometryEstimate:
     depth: np.ndarray  # [h, w] float32 metres at the network size
     intrinsics: np.ndarray  # [3, 3] intrinsics of ``depth`` (network size)
     stereo_residual: float | None  # None without a right image
+    photometric_residual: float | None  # mean |I_t - I_{t-1}(warp)| under t_prev_cur; None first
+    lost_reason: str | None  # why tracking was lost at this frame (pose held); None = tracking
     stereo_measured: float | None  # fraction of pixels stereo matching measured; None = off
     step_covariance: np.ndarray  # [6, 6] of t_prev_cur, previous camera axes
     pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
@@ -148,6 +171,10 @@ class OdometryEstimate:
     network_t_prev_cur: np.ndarray  # [4, 4]
     network_t_odom_cam: np.ndarray  # [4, 4]
     network_depth: np.ndarray  # [h, w] the network's own depth (``depth`` without fusion)
+
+    @property
+    def tracking_lost(self) -> bool:
+        return self.lost_reason is not None
 
 
 def _rigid_float64(transform: torch.Tensor) -> np.ndarray:
@@ -166,20 +193,27 @@ class Odometer:
     def __init__(
         self, model: SGANVO, config: OdometerConfig | None = None, device: str = "cpu"
     ) -> None:
-        self.config = config or OdometerConfig()
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.network_height = int(model.config.height)
         self.network_width = int(model.config.width)
-        window = int(model.config.window)
-        self.reset_every = window if self.config.reset_every == -1 else self.config.reset_every
-        self.refinement = self.config.refinement()
         self.min_disparity_px = float(model.config.min_disparity) * self.network_width
         self.max_disparity_px = float(model.config.max_disparity) * self.network_width
-        self.stereo_fusion = (
-            StereoDepthFusion(self.max_disparity_px) if self.config.stereo_depth else None
-        )
+        self.reconfigure(config or OdometerConfig())
         self.reset()
+
+    def reconfigure(self, config: OdometerConfig) -> None:
+        """Use ``config`` from the next frame on; the pose chain and recurrent state go on.
+
+        The node calls it between frames when a live parameter changes.
+        """
+        self.config = config
+        window = int(self.model.config.window)
+        self.reset_every = window if config.reset_every == -1 else config.reset_every
+        self.refinement = config.refinement()
+        self.stereo_fusion = (
+            StereoDepthFusion(self.max_disparity_px) if config.stereo_depth else None
+        )
 
     @classmethod
     def from_checkpoint(
@@ -217,7 +251,8 @@ class Odometer:
         None); ``intrinsics``: the left camera's 3x3 ``K`` at that size; ``stamp_ns`` must
         increase from frame to frame; ``baseline`` in metres (default from the config).
         Raises :class:`FrameFailure` (and counts it in ``failed_frames``) when the network
-        or the refinement gives a non-finite result.
+        or the refinement gives a non-finite result. A lost frame (``lost_reason``) holds
+        the pose and leaves the odometer as it was (see the module doc).
         """
         self._check_inputs(left, right, intrinsics, stamp_ns, baseline)
         left_small, k_net = self._resize(left, intrinsics)
@@ -238,25 +273,30 @@ class Odometer:
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
                 depth = disparity_to_depth(disparity * self.network_width, fx, base)
             residual = None if right_t is None else stereo_residual(left_t, right_t, disparity)
-            motion = out.t_prev_cur[0]
+            motion, refinement = out.t_prev_cur[0], None
             if not first:
-                motion, _ = refine_motion(
+                refinement = refine_motion(
                     previous_image, left_t, depth, motion, k_net, self.refinement
                 )
+                motion = refinement.motion
         self._check_finite(stamp_ns, motion, out.t_prev_cur[0], depth, out.depth)
-        self._state = state.detach()
-        self._frames_in_window = 1 if hidden_reset else self._frames_in_window + 1
-        t_prev_cur = np.eye(4) if first else _rigid_float64(motion)
-        network_t_prev_cur = np.eye(4) if first else _rigid_float64(out.t_prev_cur[0])
+        lost_reason = self._lost_reason(residual, refinement)
+        held = first or lost_reason is not None  # no motion enters the pose chains
+        if lost_reason is None:
+            self._state = state.detach()
+            self._frames_in_window = 1 if hidden_reset else self._frames_in_window + 1
+        t_prev_cur = np.eye(4) if held else _rigid_float64(motion)
+        network_t_prev_cur = np.eye(4) if held else _rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
         depth_m = depth[0, 0].float().cpu().numpy()
-        step_covariance = np.zeros((6, 6)) if first else self._step_covariance(residual)
+        step_covariance = np.zeros((6, 6)) if held else self._step_covariance(residual)
         rotation = np.zeros((6, 6))
         rotation[:3, :3] = rotation[3:, 3:] = self._pose[:3, :3]
         self._pose_covariance = self._pose_covariance + rotation @ step_covariance @ rotation.T
         self._pose = self._pose @ t_prev_cur
         dt_s = None if first else (stamp_ns - self._last_stamp_ns) * 1e-9
-        self._last_stamp_ns = int(stamp_ns)
+        if lost_reason is None:
+            self._last_stamp_ns = int(stamp_ns)
         estimate = OdometryEstimate(
             index=self._index,
             stamp_ns=int(stamp_ns),
@@ -266,6 +306,8 @@ class Odometer:
             depth=depth_m,
             intrinsics=k_net.double().cpu().numpy(),
             stereo_residual=residual,
+            photometric_residual=None if refinement is None else refinement.residual,
+            lost_reason=lost_reason,
             stereo_measured=measured,
             step_covariance=step_covariance,
             pose_covariance=self._pose_covariance.copy(),
@@ -276,6 +318,28 @@ class Odometer:
         )
         self._index += 1
         return estimate
+
+    def _lost_reason(
+        self, stereo: float | None, refinement: RefinementResult | None
+    ) -> str | None:
+        """Why no motion explains this frame, naming the limit it passed; None when tracking."""
+        cfg = self.config
+        if stereo is not None and stereo > cfg.lost_stereo_residual:
+            limit = cfg.lost_stereo_residual
+            return f"stereo residual {stereo:.3f} > lost_stereo_residual {limit:g}"
+        if refinement is None:
+            return None
+        if refinement.residual > cfg.lost_photometric_residual:
+            return (
+                f"photometric residual {refinement.residual:.3f} > lost_photometric_residual "
+                f"{cfg.lost_photometric_residual:g}"
+            )
+        if refinement.end_cost > cfg.lost_cost_growth * refinement.start_cost:
+            return (
+                f"refinement diverged: photometric cost {refinement.start_cost:.2g} -> "
+                f"{refinement.end_cost:.2g} (> lost_cost_growth {cfg.lost_cost_growth:g} x)"
+            )
+        return None
 
     def _check_finite(self, stamp_ns: int, *outputs: torch.Tensor) -> None:
         if all(bool(torch.isfinite(t).all()) for t in outputs):
