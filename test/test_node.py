@@ -30,8 +30,8 @@ from vo_testkit import (
 
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros.conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
-from sganvo_ros.ros.node import NodeSettings, VoNode, main
-from sganvo_ros.ros.node_settings import bag_topic_parameters
+from sganvo_ros.ros.node import VoNode, main
+from sganvo_ros.ros.node_settings import NodeSettings, bag_topic_parameters
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 pytestmark = pytest.mark.ros
@@ -550,8 +550,6 @@ def test_integer_yaml_values_are_accepted_for_floats(rig):
 
 def test_shipped_config_documents_every_parameter_with_its_default():
     import yaml
-
-    from sganvo_ros.ros.node import NodeSettings
 
     config = Path(__file__).resolve().parents[1] / "config" / "vo_node.yaml"
     parameters = yaml.safe_load(config.read_text())["/**"]["ros__parameters"]

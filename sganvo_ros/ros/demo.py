@@ -42,8 +42,7 @@ from sganvo_ros.evaluate.plots import plot_top_view
 from sganvo_ros.evaluate.run import score_odometry, summary_table, write_trajectory
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros.conversion import image_to_array, stamp_to_ns
-from sganvo_ros.ros.node import resolve_checkpoint
-from sganvo_ros.ros.node_settings import bag_topic_parameters
+from sganvo_ros.ros.node_settings import bag_topic_parameters, resolve_checkpoint
 
 LOG = logging.getLogger("sganvo_ros.ros.demo")
 DEPTH_PNGS = 4

@@ -22,8 +22,6 @@ it came from. The tunables (``live`` in :class:`NodeSettings`) can be set at run
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
 import os
 import re
 import signal
@@ -32,7 +30,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import Field, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +40,6 @@ import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -68,12 +65,8 @@ from sganvo_ros.ros.conversion import (
     stamp_to_ns,
     twist_from_motion,
 )
-from sganvo_ros.ros.node_settings import (
-    NodeSettings,
-    parameter_descriptor,
-    resolve_checkpoint,
-    typed_like,
-)
+from sganvo_ros.ros.node_parameters import check_change, declare_settings, settings_with
+from sganvo_ros.ros.node_settings import resolve_checkpoint
 from sganvo_ros.ros.node_status import NodeStatus, diagnostic_status
 from sganvo_ros.ros.transforms import RobotTransforms, Tf2, load_tf2
 from sganvo_ros.stop_signals import StopSignals
@@ -102,12 +95,6 @@ class _Frame:
     sequence: int  # stereo pairs formed before this one (minus the origin: its frame index)
 
 
-def _default(setting: Field) -> Any:
-    if setting.default_factory is dataclasses.MISSING:
-        return setting.default
-    return setting.default_factory()
-
-
 class VoNode(Node):
     """Stereo images in; odometry, path, depth and status out."""
 
@@ -116,7 +103,7 @@ class VoNode(Node):
     ) -> None:
         """``tf2_loader`` gives tf2_ros's pieces (tests inject stand-ins); the rest go to Node."""
         super().__init__("vo_node", **node_kwargs)
-        self.settings = self._declare_settings()
+        self.settings = declare_settings(self)
         s = self.settings
         # Torch's worker threads spin between operations; on a small machine they starve the
         # executor and DDS threads and the network itself stalls (on 2 cores, 2 threads ran the
@@ -142,7 +129,7 @@ class VoNode(Node):
 
         self._transforms = RobotTransforms(self, s, tf2_loader())
         self._create_interfaces()
-        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_on_set_parameters_callback(lambda changes: check_change(self.settings, changes))
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._worker = threading.Thread(target=self._work, name="vo_worker", daemon=True)
         self._worker.start()
@@ -177,51 +164,9 @@ class VoNode(Node):
 
     # ---- parameters ---------------------------------------------------------------------
 
-    def _declare_settings(self) -> NodeSettings:
-        """Declare every parameter (typed by its default), check the values, then describe them.
-
-        Declared plain at first: rclpy refuses a value outside a declared range with an
-        exception of its own, where :class:`NodeSettings` names every bad value in one line.
-        The ranges and read-only flags go on once the values are known to be good.
-        """
-        values = {}
-        for f in fields(NodeSettings):
-            plain = ParameterDescriptor(description=f.metadata["doc"], dynamic_typing=True)
-            value = self.declare_parameter(f.name, _default(f), plain).value
-            values[f.name] = typed_like(f.name, _default(f), value)
-        self._warn_unknown_parameters()
-        settings = NodeSettings.from_dict(values)
-        for f in fields(NodeSettings):
-            self.set_descriptor(f.name, parameter_descriptor(f))
-        return settings
-
-    def _settings_with(self, parameters: list[Parameter]) -> NodeSettings:
-        """Return the settings with ``parameters`` set; ValueError naming a bad value."""
-        defaults = NodeSettings()
-        names = {f.name for f in fields(NodeSettings)}
-        changes = {
-            p.name: typed_like(p.name, getattr(defaults, p.name), p.value)
-            for p in parameters
-            if p.name in names  # rclpy's own, such as use_sim_time, are not ours to judge
-        }
-        settings = dataclasses.replace(self.settings, **changes)
-        settings.odometer_config()  # OdometerConfig's own checks
-        return settings
-
-    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Refuse a run-time change that the start-up checks would refuse, with their reason.
-
-        rclpy has refused read-only parameters and values out of a declared range by now.
-        """
-        try:
-            self._settings_with(parameters)
-        except ValueError as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
-
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         """Hand accepted changes to their users; the worker sees them from its next frame."""
-        settings = self._settings_with(parameters)
+        settings = settings_with(self.settings, parameters)
         with self._odometer_lock:
             if settings.odometer_config() != self.odometer.config:
                 self.odometer.reconfigure(settings.odometer_config())
@@ -232,21 +177,6 @@ class VoNode(Node):
         self._status.warn_period_s = settings.warn_period
         changed = ", ".join(f"{p.name}={p.value!r}" for p in parameters)
         self.get_logger().info(f"parameters set at run time: {changed}")
-
-    def _warn_unknown_parameters(self) -> None:
-        """Warn about each given parameter nobody declared: a misspelt name is otherwise lost.
-
-        rclpy keeps this node's ``--params-file`` and ``-p`` values in the Node's
-        ``_parameter_overrides`` (there is no public accessor); rclpy's own parameters, such
-        as ``use_sim_time``, are declared by now, so what is undeclared is unknown.
-        """
-        known = [f.name for f in fields(NodeSettings)]
-        for name in sorted(self._parameter_overrides):
-            if self.has_parameter(name):
-                continue
-            close = difflib.get_close_matches(name, known, n=1)
-            hint = f"; did you mean {close[0]}?" if close else ""
-            self.get_logger().warning(f"unknown parameter {name} is ignored{hint}")
 
     # ---- subscriptions (executor thread) ----------------------------------------------
 
