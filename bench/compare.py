@@ -1,18 +1,24 @@
-"""SGANVO against a classical stereo VO peer on the same synthetic drives, in one run.
+"""SGANVO against a classical stereo VO peer on the same drives, in one run.
 
 Each SGANVO model is scored twice: as the node runs it (the odometer with its stereo depth
 fusion and motion refinement) and as the network alone (the paper's method: no refinement,
 no fusion), so a good composite cannot hide the network inside it.
 
-Drives: a random drive and drives along the real KITTI 09 and 10 trajectories from
-``../shared`` (skipped when absent), rendered by ``sganvo-synth`` into a cache folder. Each
-method runs in its own child process (this script with ``--worker``), so its peak memory is
-its own; frames/s is the time of the method's per-frame step alone (image decoding
+Drives: synthetic ones rendered by ``sganvo-synth`` into a cache folder (seed 909, which no
+training drive uses): a random drive, sharp turns, stop-and-go, highway speeds, exposure
+steps with more sensor noise, a random drive at KITTI's full 1241x376, and drives along the
+real KITTI 09 and 10 trajectories from ``../shared`` (skipped when absent). ``--kitti
+ROOT:SEQ`` (repeatable) compares on KITTI odometry folders of one's own instead: colour or
+gray, any size; depth is scored where ``depth_2/`` has it, trajectories where
+``poses/SEQ.txt`` exists, and ``-`` stands where there is nothing to score against.
+
+Each method runs in its own child process (this script with ``--worker``), so its peak
+memory is its own; frames/s is the time of the method's per-frame step alone (image decoding
 excluded), on one thread (torch and OpenCV), measured in that child during this run.
 Metrics come from ``sganvo_ros.evaluate`` with no alignment: both methods are stereo, so
 their scale is metric.
 
-    .venv/bin/python bench/compare.py [--frames N] [--out bench/results]
+    .venv/bin/python bench/compare.py [--frames N] [--drives NAME ...] [--kitti ROOT:SEQ]
 """
 
 from __future__ import annotations
@@ -24,11 +30,14 @@ import resource
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from sganvo_ros.data import KittiSequence, open_stereo_source
+from sganvo_ros.data import KittiSequence
+from sganvo_ros.data.synth_sensor import SensorModel
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
 from sganvo_ros.evaluate.snippets import snippet_ate_matched
 from sganvo_ros.evaluate.trajectory import OdometryEvalConfig, evaluate_matched, match_trajectories
@@ -39,81 +48,171 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_POSES = ROOT.parent / "shared/data/kitti_odometry_gt_poses"
 MODELS = ROOT / "sganvo_ros" / "models"
 RANDOM_DRIVE_SEED = 909  # no training or validation drive uses it
+BENCH_SIZE = (416, 128)
+KITTI_SIZE = (1241, 376)
+STRESS_SENSOR = SensorModel(noise_sigma=0.01, exposure_step=0.3)  # tunnel exits, more noise
+
+
+@dataclass(frozen=True)
+class SynthDrive:
+    """A synthetic drive of the benchmark: how ``sganvo-synth`` renders it."""
+
+    name: str
+    profile: str = "random"
+    trajectory: str | None = None  # a KITTI sequence of ../shared's poses to drive along
+    size: tuple[int, int] = BENCH_SIZE
+    sensor: SensorModel = SensorModel()
+    full_size: bool = False  # fewer frames: --full-size-frames
+
+
+SYNTH_DRIVES = (
+    SynthDrive("random"),
+    SynthDrive("sharp_turns", profile="sharp_turns"),
+    SynthDrive("stop_and_go", profile="stop_and_go"),
+    SynthDrive("highway", profile="highway"),
+    SynthDrive("exposure_noise", sensor=STRESS_SENSOR),
+    SynthDrive("random_1241x376", size=KITTI_SIZE, full_size=True),
+    SynthDrive("kitti09", trajectory="09"),
+    SynthDrive("kitti10", trajectory="10"),
+)
+
+
+@dataclass(frozen=True)
+class Sequence:
+    """A KITTI odometry sequence to compare on, and the drive name the table gives it."""
+
+    name: str
+    root: Path
+    sequence: str = "00"
+
+
+def parse_kitti(text: str) -> Sequence:
+    """``ROOT:SEQ`` -> a :class:`Sequence` named ``ROOT:SEQ`` (argparse type)."""
+    root, sep, sequence = text.rpartition(":")
+    if not sep or not root or not sequence:
+        raise argparse.ArgumentTypeError(f"{text!r} is not ROOT:SEQ, e.g. ~/kitti:09")
+    if not (Path(root).expanduser() / "sequences" / sequence).is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: no folder {root}/sequences/{sequence}")
+    return Sequence(text, Path(root).expanduser(), sequence)
 
 
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _worker(method: str, drive: Path, checkpoint: str | None, out: Path) -> dict:
-    """Run one method over one drive in this process; write its trajectory, return figures."""
-    import cv2
-    import torch
+def run_method(method: str, sequence: Sequence, checkpoint: str | None, out: Path) -> dict:
+    """Run one method over one sequence in this process; write its trajectory, return figures.
 
-    cv2.setNumThreads(1)
-    torch.set_num_threads(1)
-    sys.path.insert(0, str(ROOT / "bench"))
-    frames = list(open_stereo_source(drive, sequence="00"))
+    ``method`` is ``sganvo`` (the node's odometer), ``network`` (the network alone) or
+    ``peer``; depth is scored on the frames whose ground truth exists, else it is None.
+    """
+    kitti = KittiSequence(sequence.root, sequence.sequence)
+    frames = list(tqdm(kitti.frames(), total=len(kitti), desc="reading", unit="frame"))
     step_seconds: list[float] = []
     poses = []
     depth_scores = DepthEvaluation(DepthEvalConfig())
     if method == "peer":
+        if str(ROOT / "bench") not in sys.path:
+            sys.path.insert(0, str(ROOT / "bench"))
         from peers.stereo_vo import StereoVO, StereoVOConfig
 
         vo = StereoVO(frames[0].intrinsics, frames[0].baseline, StereoVOConfig())
-        for frame in frames:
+        for frame in tqdm(frames, desc=method, unit="frame"):
             start = time.perf_counter()
             poses.append(vo.step(frame.left, frame.right))
             step_seconds.append(time.perf_counter() - start)
     else:
+        import torch
+
         from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
         config = OdometerConfig(refine_iterations=0, stereo_depth=False)
         odometer = Odometer.from_checkpoint(
             checkpoint, config=config if method == "network" else None
         )
-        kitti = KittiSequence(drive, "00")
         with torch.inference_mode():
-            for position, frame in enumerate(frames):
+            for position, frame in enumerate(tqdm(frames, desc=method, unit="frame")):
                 start = time.perf_counter()
                 estimate = odometer.step(
                     frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
                 )
                 step_seconds.append(time.perf_counter() - start)
                 poses.append(estimate.t_odom_cam)
-                scored = evaluate_depth_map(
-                    kitti.depth(position), estimate.depth, depth_scores.config, str(position)
+                truth = kitti.depth(position)
+                scored = (
+                    None
+                    if truth is None
+                    else evaluate_depth_map(
+                        truth, estimate.depth, depth_scores.config, str(position)
+                    )
                 )
                 if scored is not None:
                     depth_scores.images.append(scored)
-    write_poses(out, np.stack(poses))
+    write_poses(out, np.stack(poses), np.asarray(kitti.numbers))
     warm = step_seconds[5:] or step_seconds
-    depth = depth_scores.metrics() if depth_scores.images else None
     return {
         "frames_per_s": 1.0 / float(np.mean(warm)),
         "peak_rss_mb": _peak_rss_mb(),
-        "depth": depth,
+        "depth": depth_scores.metrics() if depth_scores.images else None,
     }
 
 
-def _drives(work: Path, frames: int | None) -> list[tuple[str, Path]]:
-    """Render (or reuse) the benchmark drives; KITTI-trajectory drives need ../shared."""
+def score(sequence: Sequence, trajectory: Path) -> dict:
+    """Trajectory metrics of ``trajectory`` against the sequence's poses (None without them)."""
+    kitti = KittiSequence(sequence.root, sequence.sequence)
+    if kitti.poses is None:
+        return {"odometry": None, "snippets": None}
+    est_frames, est_poses = read_poses(trajectory)
+    matched = match_trajectories(
+        np.asarray(kitti.numbers), kitti.poses, est_frames, est_poses, name=sequence.name
+    )
+    evaluation = evaluate_matched(matched, OdometryEvalConfig(alignment="none"))
+    snippets = snippet_ate_matched(matched)
+    return {"odometry": evaluation.metrics(), "snippets": snippets.to_dict()}
+
+
+def _drive_frames(drive: SynthDrive, args: argparse.Namespace) -> int | None:
+    """Frames to render: ``--frames`` (the full-size drive ``--full-size-frames``).
+
+    Without ``--frames``, trajectory drives are whole and the random ones 600 frames.
+    """
+    if drive.full_size:
+        return args.full_size_frames
+    if drive.trajectory is None:
+        return args.frames or 600
+    return args.frames
+
+
+def _synth_sequences(args: argparse.Namespace) -> list[Sequence]:
+    """Render (or reuse) the asked synthetic drives; KITTI-trajectory drives need ../shared."""
     from sganvo_ros.data.synth import synthesize
 
-    specs = [("random", None, frames or 600)]
-    for seq in ("09", "10"):
-        if (SHARED_POSES / f"{seq}.txt").is_file():
-            specs.append((f"kitti{seq}", SHARED_POSES / f"{seq}.txt", frames))
-        else:
-            LOG.warning("%s absent: drive kitti%s skipped", SHARED_POSES, seq)
-    drives = []
-    for name, trajectory, count in specs:
-        root = work / f"{name}_{count or 'all'}"
+    sequences = []
+    for drive in SYNTH_DRIVES:
+        if drive.name not in args.drives:
+            continue
+        trajectory = None
+        if drive.trajectory is not None:
+            trajectory = SHARED_POSES / f"{drive.trajectory}.txt"
+            if not trajectory.is_file():
+                LOG.warning("%s absent: drive %s skipped", trajectory, drive.name)
+                continue
+        count = _drive_frames(drive, args)
+        root = args.work / f"{drive.name}_{count or 'all'}"
         if not (root / "poses" / "00.txt").is_file():
-            LOG.info("rendering drive %s into %s", name, root)
-            synthesize(root, "00", count, (416, 128), RANDOM_DRIVE_SEED, trajectory)
-        drives.append((name, root))
-    return drives
+            LOG.info("rendering drive %s into %s", drive.name, root)
+            synthesize(
+                root,
+                "00",
+                count,
+                drive.size,
+                RANDOM_DRIVE_SEED,
+                trajectory,
+                drive.sensor,
+                profile=drive.profile,
+            )
+        sequences.append(Sequence(drive.name, root))
+    return sequences
 
 
 def _methods(args: argparse.Namespace) -> list[tuple[str, str, str | None]]:
@@ -131,31 +230,28 @@ def _methods(args: argparse.Namespace) -> list[tuple[str, str, str | None]]:
     return methods
 
 
-def _score(drive: Path, trajectory: Path) -> dict:
-    gt_frames, gt_poses = read_poses(drive / "poses" / "00.txt")
-    est_frames, est_poses = read_poses(trajectory)
-    matched = match_trajectories(gt_frames, gt_poses, est_frames, est_poses, name=drive.name)
-    evaluation = evaluate_matched(matched, OdometryEvalConfig(alignment="none"))
-    snippets = snippet_ate_matched(matched)
-    return {"odometry": evaluation.metrics(), "snippets": snippets.to_dict()}
-
-
 def _cell(value, fmt: str) -> str:
     return "-" if value is None else format(value, fmt)
 
 
-def _markdown(rows: list[dict]) -> str:
+def markdown(rows: list[dict]) -> str:
+    """Return the rows as a markdown table, ``-`` where there was nothing to score against."""
     header = (
         "| drive | method | t_rel % | r_rel deg/100m | ATE m | snippet ATE m "
         "| Abs Rel | δ<1.25 | frames/s | peak MB |\n|" + "---|" * 10 + "\n"
     )
     lines = []
     for row in rows:
-        odo, snip, depth = row["odometry"], row["snippets"], row["depth"] or {}
+        odo, snip, depth = row["odometry"] or {}, row["snippets"], row["depth"] or {}
+        snippet = (
+            "-"
+            if snip is None
+            else f"{_cell(snip['ate_mean_m'], '.4f')} ± {_cell(snip['ate_std_m'], '.4f')}"
+        )
         lines.append(
-            f"| {row['drive']} | {row['method']} | {_cell(odo['t_rel_percent'], '.2f')} "
-            f"| {_cell(odo['r_rel_deg_per_100m'], '.2f')} | {_cell(odo['ate_m'], '.2f')} "
-            f"| {_cell(snip['ate_mean_m'], '.4f')} ± {_cell(snip['ate_std_m'], '.4f')} "
+            f"| {row['drive']} | {row['method']} | {_cell(odo.get('t_rel_percent'), '.2f')} "
+            f"| {_cell(odo.get('r_rel_deg_per_100m'), '.2f')} | {_cell(odo.get('ate_m'), '.2f')} "
+            f"| {snippet} "
             f"| {_cell(depth.get('abs_rel'), '.3f')} | {_cell(depth.get('a1'), '.3f')} "
             f"| {row['frames_per_s']:.1f} | {row['peak_rss_mb']:.0f} |"
         )
@@ -167,42 +263,65 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", type=Path, default=MODELS / "sganvo_lite.pt")
     parser.add_argument("--paper-checkpoint", type=Path, default=MODELS / "sganvo_paper.pt")
     parser.add_argument("--frames", type=int, help="frames per drive (default: whole drives)")
+    parser.add_argument(
+        "--full-size-frames", type=int, default=100, help="frames of the 1241x376 drive"
+    )
+    names = [drive.name for drive in SYNTH_DRIVES]
+    parser.add_argument(
+        "--drives", nargs="+", choices=names, default=names, help="synthetic drives to run"
+    )
+    parser.add_argument(
+        "--kitti",
+        type=parse_kitti,
+        action="append",
+        metavar="ROOT:SEQ",
+        help="a KITTI odometry sequence to compare on instead of the synthetic drives",
+    )
     parser.add_argument("--work", type=Path, default=Path("/tmp/sganvo_compare"))
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
-    parser.add_argument("--worker", nargs=4, metavar=("METHOD", "DRIVE", "CKPT", "OUT"))
+    parser.add_argument("--worker", nargs=5, metavar=("METHOD", "ROOT", "SEQ", "CKPT", "OUT"))
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.worker:
-        method, drive, checkpoint, out = args.worker
-        figures = _worker(method, Path(drive), checkpoint, Path(out))
+        import cv2
+        import torch
+
+        cv2.setNumThreads(1)
+        torch.set_num_threads(1)
+        method, root, sequence, checkpoint, out = args.worker
+        figures = run_method(method, Sequence(root, Path(root), sequence), checkpoint, Path(out))
         sys.stdout.write(json.dumps(figures) + "\n")
         return 0
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
-    for drive_name, drive in _drives(args.work, args.frames):
+    sequences = args.kitti or _synth_sequences(args)
+    for index, sequence in enumerate(sequences):
         for label, method, checkpoint in _methods(args):
-            trajectory = args.work / f"{drive.name}_{method}_{Path(checkpoint or 'peer').stem}.txt"
-            LOG.info("%s on %s", label, drive_name)
+            stem = Path(checkpoint or "peer").stem
+            name = f"{index}_{sequence.root.name}_{sequence.sequence}_{method}_{stem}.txt"
+            trajectory = args.work / name
+            LOG.info("%s on %s", label, sequence.name)
             child = subprocess.run(
                 [
                     sys.executable,
                     __file__,
                     "--worker",
                     method,
-                    str(drive),
+                    str(sequence.root),
+                    sequence.sequence,
                     str(checkpoint),
                     str(trajectory),
                 ],
                 check=True,
-                capture_output=True,
+                stdout=subprocess.PIPE,
                 text=True,
             )
             figures = json.loads(child.stdout.strip().splitlines()[-1])
             rows.append(
-                {"drive": drive_name, "method": label, **figures, **_score(drive, trajectory)}
+                {"drive": sequence.name, "method": label, **figures, **score(sequence, trajectory)}
             )
     (args.out / "compare.json").write_text(json.dumps(rows, indent=2) + "\n")
-    table = _markdown(rows)
+    table = markdown(rows)
     (args.out / "compare.md").write_text(table)
     sys.stdout.write(table)
     return 0

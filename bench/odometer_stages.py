@@ -43,7 +43,8 @@ STAGES = {
     "network alone (the paper)": OdometerConfig(refine_iterations=0, stereo_depth=False),
     "+ motion refinement, 8 steps/level": OdometerConfig(refine_iterations=8, stereo_depth=False),
     "+ motion refinement, 20 steps/level": OdometerConfig(stereo_depth=False),
-    "+ stereo depth fusion (the node's default)": OdometerConfig(),
+    "+ stereo depth fusion (the node's default, semi-global matching)": OdometerConfig(),
+    "+ stereo depth fusion, block matching": OdometerConfig(stereo_matcher="block"),
 }
 
 

@@ -44,6 +44,20 @@ def int_in_range(low: int, high: int | None = None) -> Callable[[str], int]:
     return parse
 
 
+def float_in_range(low: float, high: float) -> Callable[[str], float]:
+    """Return an argparse type for finite numbers from ``low`` to ``high``."""
+
+    def parse(text: str) -> float:
+        value = _float(text)
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(
+                f"must be a number from {low:g} to {high:g}, got {text!r}"
+            )
+        return value
+
+    return parse
+
+
 def _float(text: str) -> float:
     try:
         value = float(text)

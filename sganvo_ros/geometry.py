@@ -167,8 +167,8 @@ def sample_projected(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Sample ``source`` where points ``[B, 3, H*W]`` of its camera project (see inverse_warp).
 
-    Split out so callers that move the same points many times (the motion refinement)
-    back-project once.
+    Split out so a caller that has the points already, in the source camera, samples
+    without back-projecting again.
     """
     batch, _, height, width = source.shape
     pixels, in_front = project(points, intrinsics)

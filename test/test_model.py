@@ -5,6 +5,7 @@ import json
 
 import pytest
 import torch
+import torch.nn.functional as F
 from model_testkit import (
     BASELINE,
     FX,
@@ -20,6 +21,7 @@ from model_testkit import (
 from sganvo_ros.losses import LossWeights, critic_loss, generator_loss
 from sganvo_ros.model import SGANVO, SGANVOConfig, SGANVOCritics, SGANVOState
 from sganvo_ros.model.critic import Critic
+from sganvo_ros.model.layers import max_pool_2x2
 
 
 @pytest.mark.parametrize("num_layers", [1, 2, 3])
@@ -229,3 +231,9 @@ def test_critic_scores_maps_of_every_layer(size: tuple[int, int]) -> None:
     score = critic(torch.rand(3, 5, *size))
     assert score.shape == (3,)
     assert bool(torch.isfinite(score).all())
+
+
+def test_max_pool_2x2_equals_torch_pooling_on_even_and_odd_sizes():
+    for shape in ((1, 8, 128, 416), (2, 3, 7, 9)):
+        x = torch.randn(*shape, generator=torch.Generator().manual_seed(0))
+        assert torch.equal(max_pool_2x2(x), F.max_pool2d(x, 2))

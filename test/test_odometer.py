@@ -159,6 +159,14 @@ def test_stereo_depth_fusion_uses_the_right_image_only_when_on():
     assert np.all(np.isfinite(fused[-1].depth)) and np.all(fused[-1].depth > 0)
 
 
+def test_the_stereo_matcher_is_the_configured_one():
+    block = Odometer(tiny_model(), OdometerConfig(stereo_matcher="block"))
+    assert block.stereo_fusion.config.matcher == "block"
+    assert Odometer(tiny_model()).stereo_fusion.config.matcher == "semi-global"
+    with pytest.raises(ValueError, match="matcher must be one of"):
+        OdometerConfig(stereo_matcher="census")
+
+
 def test_stereo_depth_fusion_brings_the_depth_to_the_rendered_truth(tmp_path):
     """An untrained network's depth is far off; fused with stereo it is close to depth_2."""
     root = synthetic_drive(tmp_path, 2)

@@ -50,8 +50,10 @@ def code_imports() -> set[str]:
 
 
 def imports_of_the_tests() -> set[str]:
+    """Third-party imports of the tests; their own helpers and the benches they test are not."""
     modules = sorted((ROOT / "test").glob("*.py"))
-    return third_party_imports(modules) - {path.stem for path in modules}
+    local = {path.stem for path in [*modules, *(ROOT / "bench").glob("*.py")]}
+    return third_party_imports(modules) - local
 
 
 def declared(*tags: str) -> set[str]:

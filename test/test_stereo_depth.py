@@ -4,7 +4,12 @@ import pytest
 
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
-from sganvo_ros.vo.stereo_depth import StereoDepthConfig, StereoDepthFusion, fill_unmeasured
+from sganvo_ros.vo.stereo_depth import (
+    MATCHERS,
+    StereoDepthConfig,
+    StereoDepthFusion,
+    fill_unmeasured,
+)
 
 HEIGHT, WIDTH, DISPARITY = 64, 192, 6
 
@@ -19,13 +24,15 @@ def _pair(disparity: int = DISPARITY, seed: int = 0) -> tuple[np.ndarray, np.nda
     return left, right
 
 
-def test_measure_recovers_the_disparity_up_to_the_left_border():
+@pytest.mark.parametrize("matcher", MATCHERS)
+def test_measure_recovers_the_disparity_up_to_the_left_border(matcher):
     left, right = _pair()
-    measured = StereoDepthFusion(max_disparity_px=40).measure(left, right)
+    config = StereoDepthConfig(matcher=matcher)
+    measured = StereoDepthFusion(max_disparity_px=40, config=config).measure(left, right)
     valid = np.isfinite(measured)
     assert valid.mean() > 0.8
     np.testing.assert_allclose(np.median(measured[valid]), DISPARITY, atol=0.25)
-    # without the left padding SGBM leaves its whole search range (48 px here) unmatched
+    # without the left padding a matcher leaves its whole search range (48 px here) unmatched
     assert valid[:, 12:48].mean() > 0.8
 
 
@@ -70,6 +77,8 @@ def test_fusion_brings_a_rendered_drive_close_to_the_true_depth(tmp_path):
     ("settings", "words"),
     [
         ({"block_size": 4}, "block_size must be an odd"),
+        ({"matcher": "block", "block_size": 3}, "block_size must be >= 5"),
+        ({"matcher": "census"}, "matcher must be one of"),
         ({"fill_window": 0}, "fill_window must be an odd"),
         ({"uniqueness_ratio": 101}, "uniqueness_ratio"),
         ({"min_disparity_px": 0.0}, "min_disparity_px"),

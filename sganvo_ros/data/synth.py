@@ -8,6 +8,7 @@ The same seed gives the same files.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import re
@@ -18,12 +19,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from sganvo_ros.arguments import int_in_range
+from sganvo_ros.arguments import float_in_range, int_in_range
 from sganvo_ros.data.camera_rig import CameraRig, kitti_rig
 from sganvo_ros.data.depth_png import write_depth_png
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.kitti import write_calibration, write_rgb
-from sganvo_ros.data.synth_drive import Drive, random_drive, trajectory_drive
+from sganvo_ros.data.synth_drive import PROFILES, Drive, random_drive, trajectory_drive
 from sganvo_ros.data.synth_sensor import SensorModel
 from sganvo_ros.data.synth_world import SynthWorld
 from sganvo_ros.pose_file import PoseFileError, read_poses, write_poses
@@ -67,17 +68,27 @@ def _check_finite(trajectory: Path, frames: np.ndarray, poses: np.ndarray) -> No
 
 
 def make_drive(
-    frames: int | None, seed: int, rig: CameraRig, trajectory: Path | None, start: int = 0
+    frames: int | None,
+    seed: int,
+    rig: CameraRig,
+    trajectory: Path | None,
+    start: int = 0,
+    profile: str = "random",
 ) -> Drive:
-    """Return a random drive, or ``trajectory`` from pose ``start`` (rebased there if > 0).
+    """Return a random drive of ``profile``, or ``trajectory`` from pose ``start``.
 
+    ``profile`` names one of ``PROFILES``; ``trajectory`` is rebased at ``start`` if > 0.
     Rebasing keeps KITTI's convention that a sequence starts at the origin, so any stretch
     of a long trajectory is a drive of its own; from pose 0 the poses are kept as they are.
     """
+    if profile not in PROFILES:
+        raise DataError(f"unknown drive profile {profile!r} (use {', '.join(PROFILES)})")
     if trajectory is None:
         if start:
             raise DataError("--start needs --trajectory")
-        return random_drive(frames or DEFAULT_RANDOM_FRAMES, seed, rig.rate_hz)
+        return random_drive(frames or DEFAULT_RANDOM_FRAMES, seed, rig.rate_hz, PROFILES[profile])
+    if profile != "random":
+        raise DataError("--profile shapes a random drive; a --trajectory has its own")
     try:
         frames_in_file, poses = read_poses(trajectory)
     except PoseFileError as err:
@@ -132,13 +143,14 @@ def synthesize(
     trajectory: str | Path | None = None,
     sensor: SensorModel | None = None,
     start: int = 0,
+    profile: str = "random",
 ) -> Path:
     """Render a drive into the KITTI odometry layout under ``out``; return the sequence folder.
 
     ``frames`` defaults to the rest of ``trajectory`` from pose ``start``, or 200 frames of a
-    random drive. The sequence is rendered into a hidden folder beside its own and renamed
-    into place at the end, so a failure or an interrupt never leaves a sequence that looks
-    complete; a file system error is a :class:`DataError` naming the path.
+    random drive of ``profile``. The sequence is rendered into a hidden folder beside its own
+    and renamed into place at the end, so a failure or an interrupt never leaves a sequence
+    that looks complete; a file system error is a :class:`DataError` naming the path.
     """
     out = Path(out)
     sensor = sensor or SensorModel()
@@ -152,7 +164,7 @@ def synthesize(
     if frames is not None and frames < 1:
         raise DataError(f"--frames must be at least 1, got {frames}")
     rig = kitti_rig(*size)
-    drive = make_drive(frames, seed, rig, Path(trajectory) if trajectory else None, start)
+    drive = make_drive(frames, seed, rig, Path(trajectory) if trajectory else None, start, profile)
     staging = folder.with_name(f".{sequence}.partial")
     shutil.rmtree(staging, ignore_errors=True)  # left by a run that was killed
     try:
@@ -196,16 +208,42 @@ def _parser() -> argparse.ArgumentParser:
         help="first pose of --trajectory to drive from (rebased to the origin; default 0)",
     )
     parser.add_argument(
+        "--profile",
+        choices=sorted(PROFILES),
+        default="random",
+        help="the random drive's shape (default random: mixed turns and speeds)",
+    )
+    parser.add_argument(
         "--clean", action="store_true", help="no sensor noise and no exposure drift"
     )
+    parser.add_argument(
+        "--noise",
+        type=float_in_range(0.0, 1.0),
+        default=None,
+        help=f"sensor noise sigma, in full-scale units (default {SensorModel.noise_sigma})",
+    )
+    parser.add_argument(
+        "--exposure-steps",
+        type=float_in_range(0.0, 0.9),
+        default=0.0,
+        metavar="STEP",
+        help="sudden gain steps of +-STEP (0.3: +-30 %%, a tunnel exit) every "
+        f"{SensorModel.exposure_step_period_s:g} s (default 0: none)",
+    )
     return parser
+
+
+def _sensor(args: argparse.Namespace) -> SensorModel:
+    """Build the sensor the options ask for: ``--clean``, then ``--noise`` and the steps."""
+    base = SensorModel(0.0, 0.0) if args.clean else SensorModel()
+    noise = base.noise_sigma if args.noise is None else args.noise
+    return dataclasses.replace(base, noise_sigma=noise, exposure_step=args.exposure_steps)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        sensor = SensorModel(0.0, 0.0) if args.clean else SensorModel()
         folder = synthesize(
             args.out,
             args.sequence,
@@ -213,8 +251,9 @@ def main(argv: list[str] | None = None) -> int:
             args.size,
             args.seed,
             args.trajectory,
-            sensor,
+            _sensor(args),
             args.start,
+            args.profile,
         )
     except (DataError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -1,5 +1,8 @@
 """Camera drives for the synthetic world: smooth random ones, or a given KITTI trajectory.
 
+Random drives follow a named :class:`DriveProfile` (``PROFILES``): the default mixed drive,
+sharp turns, stop-and-go and highway speeds, so a benchmark can stress one motion at a time.
+
 A drive is the left camera's poses (``T_world_cam``, the first frame at the origin, KITTI's
 convention: x right, y down, z forward), their times, and the road centreline the world is
 built along, at camera height, extended before the first and after the last frame so that
@@ -15,8 +18,47 @@ import numpy as np
 PATH_STEP_M = 1.0
 PATH_BEHIND_M = 30.0
 PATH_AHEAD_M = 150.0
-LATERAL_ACCEL = 2.0  # m/s^2: speed in a turn is capped to sqrt(a / curvature)
-ACCEL = 1.5  # m/s^2
+
+
+@dataclass(frozen=True)
+class DriveProfile:
+    """The ranges a random drive draws from; ``stop_every_s`` None means the car never stops.
+
+    Turns and speeds are drawn from the seed's one stream in the same order for every
+    profile, so the default profile's drives stay as they were; stops have a stream of their
+    own.
+    """
+
+    speed: tuple[float, float] = (4.0, 13.0)  # m/s, the targets drawn every few seconds
+    start_speed: tuple[float, float] = (6.0, 10.0)
+    turn_deg: tuple[float, float] = (25.0, 90.0)
+    turn_radius_m: tuple[float, float] = (15.0, 45.0)
+    straight_m: tuple[float, float] = (30.0, 120.0)
+    lateral_accel: float = 2.0  # m/s^2: speed in a turn is capped to sqrt(a / curvature)
+    accel: float = 1.5  # m/s^2, speeding up and braking
+    stop_every_s: tuple[float, float] | None = None  # driving time between stops
+    stop_for_s: tuple[float, float] = (2.0, 4.0)  # standing still, once stopped
+
+
+PROFILES = {
+    "random": DriveProfile(),
+    "sharp_turns": DriveProfile(
+        speed=(5.0, 9.0),
+        turn_deg=(90.0, 150.0),
+        turn_radius_m=(7.0, 12.0),
+        straight_m=(10.0, 30.0),
+        lateral_accel=4.0,
+    ),
+    "stop_and_go": DriveProfile(speed=(5.0, 10.0), accel=2.5, stop_every_s=(4.0, 8.0)),
+    "highway": DriveProfile(
+        speed=(28.0, 32.0),
+        start_speed=(29.0, 31.0),
+        turn_deg=(5.0, 20.0),
+        turn_radius_m=(500.0, 1000.0),
+        straight_m=(100.0, 300.0),
+        lateral_accel=3.0,
+    ),
+}
 
 
 @dataclass(frozen=True)
@@ -41,17 +83,19 @@ def rotation_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _curvature_profile(length: float, step: float, rng: np.random.Generator) -> np.ndarray:
-    """Curvature every ``step`` metres: straights and turns of 25-90 deg, eased in and out."""
+def _curvature_profile(
+    length: float, step: float, rng: np.random.Generator, profile: DriveProfile
+) -> np.ndarray:
+    """Curvature every ``step`` metres: the profile's straights and turns, eased in and out."""
     curvature = np.zeros(int(np.ceil(length / step)) + 1)
     s = rng.uniform(40.0, 90.0)
     while s < length:
-        angle = np.radians(rng.uniform(25.0, 90.0)) * rng.choice([-1.0, 1.0])
-        radius = rng.uniform(15.0, 45.0)
+        angle = np.radians(rng.uniform(*profile.turn_deg)) * rng.choice([-1.0, 1.0])
+        radius = rng.uniform(*profile.turn_radius_m)
         turn = abs(angle) * radius
         start, stop = int(s / step), int((s + turn) / step)
         curvature[start:stop] = np.sign(angle) / radius
-        s += turn + rng.uniform(30.0, 120.0)
+        s += turn + rng.uniform(*profile.straight_m)
     window = max(1, int(10.0 / step))
     kernel = np.ones(window) / window
     return np.convolve(curvature, kernel, mode="same")
@@ -68,38 +112,72 @@ def _smooth_wobble(times: np.ndarray, amplitude: float, rng: np.random.Generator
     return amplitude * wobble / 3.0
 
 
-def random_drive(frames: int, seed: int, rate_hz: float = 10.0) -> Drive:
-    """Return a smooth random drive of ``frames`` frames: turns, and speeds of 4-13 m/s."""
+class _Stops:
+    """When the car brakes to a stop and how long it stands: its own random stream."""
+
+    def __init__(self, profile: DriveProfile, seed: int) -> None:
+        self.profile = profile
+        self.rng = np.random.default_rng([seed, 5])
+        self.brake_at = self._draw(profile.stop_every_s) if profile.stop_every_s else np.inf
+        self.standing_until: float | None = None
+
+    def _draw(self, bounds: tuple[float, float]) -> float:
+        return float(self.rng.uniform(*bounds))
+
+    def braking(self, time: float, speed: float) -> bool:
+        """Whether the car wants to stand still at ``time``, given its ``speed`` now."""
+        if time < self.brake_at:
+            return False
+        if self.standing_until is None and speed == 0.0:
+            self.standing_until = time + self._draw(self.profile.stop_for_s)
+        if self.standing_until is not None and time >= self.standing_until:
+            self.brake_at = time + self._draw(self.profile.stop_every_s)
+            self.standing_until = None
+            return False
+        return True
+
+
+def random_drive(
+    frames: int, seed: int, rate_hz: float = 10.0, profile: DriveProfile = PROFILES["random"]
+) -> Drive:
+    """Return a smooth random drive of ``frames`` frames along ``profile``'s turns and speeds."""
     if frames < 1:
         raise ValueError(f"a drive needs at least one frame, got {frames}")
     rng = np.random.default_rng([seed, 1])
     dt = 1.0 / rate_hz
     times = np.arange(frames) * dt
-    max_length = frames * dt * 13.0 + PATH_AHEAD_M
+    max_length = frames * dt * profile.speed[1] + PATH_AHEAD_M
     step = 0.25
-    curvature = _curvature_profile(max_length, step, rng)
+    curvature = _curvature_profile(max_length, step, rng, profile)
     heading = np.concatenate([[0.0], np.cumsum(curvature[:-1]) * step])
     grid = np.arange(curvature.size) * step
     x = np.concatenate([[0.0], np.cumsum(np.sin(heading[:-1])) * step])
     z = np.concatenate([[0.0], np.cumsum(np.cos(heading[:-1])) * step])
 
     arclength = np.zeros(frames)
-    speed = rng.uniform(6.0, 10.0)
-    target = rng.uniform(4.0, 13.0)
+    speed = rng.uniform(*profile.start_speed)
+    speeds = np.full(frames, speed)
+    target = rng.uniform(*profile.speed)
     next_change = rng.uniform(3.0, 8.0)
     lookahead = int(20.0 / step)
+    stops = _Stops(profile, seed)
     for i in range(1, frames):
         if times[i] >= next_change:
-            target = rng.uniform(4.0, 13.0)
+            target = rng.uniform(*profile.speed)
             next_change += rng.uniform(3.0, 8.0)
         here = min(int(arclength[i - 1] / step), curvature.size - 1)
         bend = np.abs(curvature[here : here + lookahead]).max(initial=1e-6)
-        wanted = min(target, np.sqrt(LATERAL_ACCEL / max(bend, 1e-6)))
-        speed += np.clip(wanted - speed, -ACCEL * dt, ACCEL * dt)
+        wanted = min(target, np.sqrt(profile.lateral_accel / max(bend, 1e-6)))
+        if stops.braking(times[i], speed):
+            wanted = 0.0
+        speed += np.clip(wanted - speed, -profile.accel * dt, profile.accel * dt)
+        speeds[i] = speed
         arclength[i] = arclength[i - 1] + speed * dt
 
     pitch = _smooth_wobble(times, np.radians(0.4), rng)
     roll = _smooth_wobble(times, np.radians(0.4), rng)
+    for i in np.flatnonzero(speeds[1:] == 0.0) + 1:  # a car standing still does not sway
+        pitch[i], roll[i] = pitch[i - 1], roll[i - 1]
     poses = np.tile(np.eye(4), (frames, 1, 1))
     frame_heading = np.interp(arclength, grid, heading)
     poses[:, 0, 3] = np.interp(arclength, grid, x)

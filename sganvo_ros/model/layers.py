@@ -39,6 +39,18 @@ class ConvLSTMCell(nn.Module):
         return hidden, cell
 
 
+def max_pool_2x2(x: torch.Tensor) -> torch.Tensor:
+    """``F.max_pool2d(x, 2)``, the same values, as three element-wise maxima of strided views.
+
+    On one CPU thread PyTorch's pooling kernel takes about 2 ms for the bottom layer's
+    ``[1, 8, 128, 416]`` map; these maxima take a tenth of that.
+    """
+    height, width = x.shape[-2] // 2 * 2, x.shape[-1] // 2 * 2
+    x = x[..., :height, :width]
+    top = torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2])
+    return torch.maximum(top, torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
+
+
 class AUnit(nn.Module):
     """``A^l = MaxPool(ReLU(Conv(E^{l-1})))`` (paper eq. 5): the next layer's target."""
 
@@ -47,7 +59,7 @@ class AUnit(nn.Module):
         self.conv = conv(in_channels, out_channels)
 
     def forward(self, error: torch.Tensor) -> torch.Tensor:
-        return F.max_pool2d(F.relu(self.conv(error)), 2)
+        return max_pool_2x2(F.relu(self.conv(error)))
 
 
 class AHatUnit(nn.Module):

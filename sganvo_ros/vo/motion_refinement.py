@@ -29,9 +29,7 @@ from sganvo_ros.geometry import (
     backproject,
     inverse_warp,
     pose_vec_to_mat,
-    sample_projected,
     scale_intrinsics,
-    transform_points,
 )
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
@@ -58,6 +56,10 @@ class RefinementConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RefinementConfig:
         return from_plain_dict(cls, data)
+
+
+_MIN_DEPTH = 1e-3  # metres: points closer to the camera count as behind it (as in ``project``)
+_BORDER_PX = 1e-3  # round-off at the image border must not invalidate a pixel
 
 
 def _grey(image: torch.Tensor) -> torch.Tensor:
@@ -139,32 +141,42 @@ def _gauss_newton_step(
 
     ``points``: the current frame's back-projected pixels ``[3, h*w]`` (far ones removed by
     a zero depth); ``source``: the previous grey image stacked with its x and y gradients.
+    Invalid pixels get a zero weight instead of being gathered out: the sums are the same,
+    and the step is a few dozen whole-image operations, which is what its time is spent on.
     """
-    moved = transform_points(t_prev_cur[None].to(points.dtype), points[None])
-    warped, valid = sample_projected(source, moved, intrinsics[None])
-    x, y, z = moved[0]
-    keep = (valid.flatten() > 0) & (points[2] > 0)
-    if int(keep.sum()) < 60:
+    _, _, height, width = source.shape
+    rotation = t_prev_cur[:3, :3].to(points.dtype)
+    translation = t_prev_cur[:3, 3:].to(points.dtype)
+    x, y, z = rotation @ points + translation
+    in_front = (z > _MIN_DEPTH) & (points[2] > 0)
+    inv_z = 1.0 / z.clamp_min(_MIN_DEPTH)
+    xn, yn = x * inv_z, y * inv_z
+    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
+    u, v = fx * xn + cx, fy * yn + cy
+    grid = torch.stack([u * (2.0 / (width - 1)) - 1.0, v * (2.0 / (height - 1)) - 1.0], dim=-1)
+    warped = F.grid_sample(
+        source, grid.view(1, height, width, 2), mode="bilinear", padding_mode="border",
+        align_corners=True,
+    ).view(3, -1)  # fmt: skip
+    inside = (u > -_BORDER_PX) & (u < width - 1 + _BORDER_PX)
+    inside &= (v > -_BORDER_PX) & (v < height - 1 + _BORDER_PX)
+    valid = inside & in_front
+    if int(valid.sum()) < 60:
         return None
-    intensity, gx, gy = warped[0].reshape(3, -1)[:, keep]
-    x, y, z = x[keep], y[keep], z[keep]
-    fx, fy = intrinsics[0, 0], intrinsics[1, 1]
-    inv_z = 1.0 / z
-    ju = torch.stack(
-        [fx * inv_z, 0 * z, -fx * x * inv_z**2, -fx * x * y * inv_z**2,
-         fx * (1 + x**2 * inv_z**2), -fx * y * inv_z],
-        dim=-1,
-    )  # fmt: skip
-    jv = torch.stack(
-        [0 * z, fy * inv_z, -fy * y * inv_z**2, -fy * (1 + y**2 * inv_z**2),
-         fy * x * y * inv_z**2, fy * x * inv_z],
-        dim=-1,
-    )  # fmt: skip
-    jacobian = (gx[:, None] * ju + gy[:, None] * jv).double()
-    residual = (intensity - target.flatten()[keep]).double()
+    intensity, gx, gy = warped
+    a, b = gx * fx, gy * fy
+    s = -(a * xn + b * yn)
+    # d(intensity)/d(delta) for T <- exp(delta) T: the image gradient times the projection's
+    # Jacobian, written with the normalised coordinates (xn, yn) = (x, y) / z.
+    jacobian = torch.stack(
+        [a * inv_z, b * inv_z, s * inv_z, yn * s - b, a - xn * s, b * xn - a * yn], dim=1
+    ).double()
+    residual = (intensity - target.flatten()).double()
     weight = torch.clamp(config.huber_delta / residual.abs().clamp_min(1e-12), max=1.0)
-    hessian = jacobian.T @ (weight[:, None] * jacobian)
-    gradient = jacobian.T @ (weight * residual)
+    weight = weight * valid
+    weighted = jacobian * weight[:, None]
+    hessian = jacobian.T @ weighted
+    gradient = weighted.T @ residual
     hessian = hessian + config.damping * torch.diag(hessian.diagonal()) + 1e-9 * torch.eye(6)
     delta = -torch.linalg.solve(hessian, gradient)
     if not torch.isfinite(delta).all():
@@ -187,12 +199,13 @@ def refine_motion(
     ``previous``/``current``: ``[1, 3, H, W]`` in [0, 1]; ``depth``: ``[1, 1, H, W]`` metres
     of the current frame; ``intrinsics``: ``[3, 3]`` at that size.
     """
+    # Grey once: the costs below take grey images as they are (the mean of one channel).
+    previous_grey, current_grey = _grey(previous), _grey(current)
     start_cost, start_residual = _photometric(
-        previous, current, depth, t_prev_cur, intrinsics, config
+        previous_grey, current_grey, depth, t_prev_cur, intrinsics, config
     )
     if config.iterations == 0:
         return RefinementResult(t_prev_cur, False, start_cost, start_cost, start_residual)
-    previous_grey, current_grey = _grey(previous), _grey(current)
     sources = []
     for image in _pyramid(previous_grey, config.levels):
         gx, gy = _gradients(image)
@@ -214,7 +227,9 @@ def refine_motion(
             estimate = update @ estimate
             if (update - torch.eye(4, dtype=update.dtype)).abs().max() < config.converged:
                 break
-    end_cost, end_residual = _photometric(previous, current, depth, estimate, intrinsics, config)
+    end_cost, end_residual = _photometric(
+        previous_grey, current_grey, depth, estimate, intrinsics, config
+    )
     if end_cost < start_cost:
         return RefinementResult(estimate, True, start_cost, end_cost, end_residual)
     return RefinementResult(t_prev_cur, False, start_cost, end_cost, start_residual)

@@ -53,7 +53,7 @@ from sganvo_ros.geometry import (
 from sganvo_ros.model import SGANVO
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 from sganvo_ros.vo.motion_refinement import RefinementConfig, RefinementResult, refine_motion
-from sganvo_ros.vo.stereo_depth import StereoDepthFusion
+from sganvo_ros.vo.stereo_depth import StereoDepthConfig, StereoDepthFusion
 
 
 class OdometerInputError(ValueError):
@@ -88,8 +88,10 @@ class OdometerConfig:
     which keeps a 2-core CPU at 10 frames/s; 0 = full size, a little more accurate) of the
     photometric motion refinement; 0 iterations = the raw network.
 
-    ``stereo_depth``: fuse stereo block matching into the network's depth when a right
-    image is given (beyond the paper; false = the network's depth alone).
+    ``stereo_depth``: fuse stereo matching into the network's depth when a right image is
+    given (beyond the paper; false = the network's depth alone); ``stereo_matcher``: the
+    matcher, ``semi-global`` or ``block`` (faster and a better motion, a worse depth:
+    :mod:`sganvo_ros.vo.stereo_depth`).
 
     Lost tracking (``inf`` turns a test off): ``lost_stereo_residual`` and
     ``lost_photometric_residual`` bound the mean absolute stereo and temporal residuals
@@ -103,6 +105,7 @@ class OdometerConfig:
     refine_levels: int = 3
     refine_finest_level: int = 1
     stereo_depth: bool = True
+    stereo_matcher: str = "semi-global"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
@@ -117,6 +120,7 @@ class OdometerConfig:
         if self.reset_every < -1:
             raise ValueError(f"reset_every must be -1, 0 or positive, got {self.reset_every}")
         self.refinement()  # validates the refinement fields
+        self.stereo()  # validates the matcher
         positive = {
             "default_baseline": self.default_baseline,
             "step_translation_stddev": self.step_translation_stddev,
@@ -138,6 +142,9 @@ class OdometerConfig:
             levels=self.refine_levels,
             finest_level=self.refine_finest_level,
         )
+
+    def stereo(self) -> StereoDepthConfig:
+        return StereoDepthConfig(matcher=self.stereo_matcher)
 
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)
@@ -212,7 +219,9 @@ class Odometer:
         self.reset_every = window if config.reset_every == -1 else config.reset_every
         self.refinement = config.refinement()
         self.stereo_fusion = (
-            StereoDepthFusion(self.max_disparity_px) if config.stereo_depth else None
+            StereoDepthFusion(self.max_disparity_px, config.stereo())
+            if config.stereo_depth
+            else None
         )
 
     @classmethod

@@ -4,15 +4,22 @@ The paper uses the right camera for training only. A robot running ``vo_node`` h
 time too, and a rectified pair measures disparity directly where there is texture, while
 the network guesses from one image. So, beyond the paper, each frame's disparity is:
 
-* the semi-global block matching disparity (OpenCV's SGBM, 3-way) where the matcher finds
-  a unique, left-right consistent match; the images are padded on the left by the search
+* the stereo matcher's disparity where it finds a unique, left-right consistent match: plain
+  block matching (OpenCV's StereoBM, ``matcher: block``), which measures only textured
+  pixels, or semi-global matching (StereoSGBM, 3-way, ``matcher: semi-global``), which also
+  propagates matches into weak texture; the images are padded on the left by the search
   range first, so the left border band, where the right camera sees less, is matched too;
 * elsewhere (texture-free walls, occlusions), the network's disparity times the geometric
   mean of ``d_stereo / d_network`` over the measured pixels of a ``fill_window`` box around
   it: the network gives the shape, the nearby measurements its scale.
 
-Everything runs at the network size on the images the network saw. No torch here: inputs
-and outputs are numpy arrays.
+Block matching is the faster choice, and the better one for the motion, but not for the
+depth (``docs/odometer_speed.md``): at 416x128 it takes about 5 ms a frame on one thread
+against SGBM's 12, and the fewer but surer matches it keeps gave the motion refinement a
+better depth to align under (t_rel 0.76 % against 2.03 % on the synthetic drive), while the
+network fills more of the image, so the depth returned scores worse (Abs Rel 0.140 against
+0.119). Everything runs at the network size on the images the network saw.
+No torch here: inputs and outputs are numpy arrays.
 """
 
 from __future__ import annotations
@@ -24,31 +31,45 @@ import cv2
 import numpy as np
 
 _SGBM_SCALE = 16.0  # OpenCV returns fixed-point disparities with 4 fractional bits
+MATCHERS = ("block", "semi-global")
+# Each matcher's block side when the config names none: 5 px keeps SGBM's smoothing local,
+# while plain block matching, with no smoothing at all, needs 9 px to match reliably.
+_DEFAULT_BLOCK_SIZE = {"block": 9, "semi-global": 5}
 
 
 @dataclass(frozen=True)
 class StereoDepthConfig:
     """The matcher's settings; the defaults gave the model card's numbers.
 
-    ``block_size``: odd SGBM block side (px); ``uniqueness_ratio``: percent margin the best
+    ``matcher``: one of :data:`MATCHERS` (see the module doc); ``block_size``: odd block
+    side (px), None for the matcher's own; ``uniqueness_ratio``: percent margin the best
     match must win by; ``fill_window``: odd side (px) of the box whose measured pixels set
     the network's scale where nothing was measured; ``min_disparity_px``: matches below it
     (260 m at KITTI's 416-pixel network width) count as unmeasured.
     """
 
-    block_size: int = 5
+    matcher: str = "semi-global"
+    block_size: int | None = None
     uniqueness_ratio: int = 10
     fill_window: int = 31
     min_disparity_px: float = 0.5
 
     def __post_init__(self) -> None:
+        if self.matcher not in MATCHERS:
+            raise ValueError(f"stereo matcher must be one of {MATCHERS}, got {self.matcher!r}")
         for name in ("block_size", "fill_window"):
             value = getattr(self, name)
+            if name == "block_size" and value is None:
+                continue
             if not isinstance(value, int) or value < 1 or value % 2 == 0:
                 raise ValueError(f"stereo {name} must be an odd positive integer, got {value!r}")
         if not isinstance(self.uniqueness_ratio, int) or not 0 <= self.uniqueness_ratio <= 100:
             raise ValueError(
                 f"stereo uniqueness_ratio must be an integer 0..100, got {self.uniqueness_ratio!r}"
+            )
+        if self.matcher == "block" and self.block_size is not None and self.block_size < 5:
+            raise ValueError(
+                f"stereo block_size must be >= 5 for block matching, got {self.block_size}"
             )
         if not (math.isfinite(self.min_disparity_px) and self.min_disparity_px > 0):
             raise ValueError(
@@ -57,28 +78,16 @@ class StereoDepthConfig:
 
 
 class StereoDepthFusion:
-    """One SGBM matcher for a fixed search range; :meth:`fuse` runs per frame."""
+    """One matcher for a fixed search range; :meth:`fuse` runs per frame."""
 
     def __init__(self, max_disparity_px: float, config: StereoDepthConfig | None = None) -> None:
         self.config = config or StereoDepthConfig()
-        # SGBM searches a multiple of 16 pixels: the smallest that covers the network's range.
+        # Both matchers search a multiple of 16 pixels: the smallest that covers the range.
         self.search_px = max(16, int(math.ceil(max_disparity_px / 16.0)) * 16)
-        block = self.config.block_size
-        self._matcher = cv2.StereoSGBM_create(
-            minDisparity=0,
-            numDisparities=self.search_px,
-            blockSize=block,
-            P1=8 * 3 * block**2,
-            P2=32 * 3 * block**2,
-            disp12MaxDiff=1,
-            uniquenessRatio=self.config.uniqueness_ratio,
-            speckleWindowSize=100,
-            speckleRange=2,
-            mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
-        )
+        self._matcher = _create_matcher(self.config, self.search_px)
 
     def measure(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """Return SGBM disparity in pixels, ``[H, W]`` float32, NaN where nothing matched.
+        """Return the matched disparity in pixels, ``[H, W]`` float32, NaN where nothing matched.
 
         ``left``/``right``: rectified ``[H, W, 3]`` uint8 RGB of the same size.
         """
@@ -125,3 +134,27 @@ def fill_unmeasured(measured: np.ndarray, network: np.ndarray, fill_window: int)
     total = cv2.blur(log_ratio.astype(np.float32), window, borderType=cv2.BORDER_REFLECT)
     scale = np.exp(np.divide(total, weight, out=np.zeros_like(total), where=weight > 1e-3))
     return np.where(valid, measured, network * scale).astype(np.float32)
+
+
+def _create_matcher(config: StereoDepthConfig, search_px: int) -> cv2.StereoMatcher:
+    """Build the OpenCV matcher ``config`` names: left-right checked to 1 px, no speckles."""
+    block = config.block_size or _DEFAULT_BLOCK_SIZE[config.matcher]
+    if config.matcher == "block":
+        matcher = cv2.StereoBM_create(numDisparities=search_px, blockSize=block)
+        matcher.setUniquenessRatio(config.uniqueness_ratio)
+        matcher.setDisp12MaxDiff(1)
+        matcher.setSpeckleWindowSize(100)
+        matcher.setSpeckleRange(2)
+        return matcher
+    return cv2.StereoSGBM_create(
+        minDisparity=0,
+        numDisparities=search_px,
+        blockSize=block,
+        P1=8 * 3 * block**2,
+        P2=32 * 3 * block**2,
+        disp12MaxDiff=1,
+        uniquenessRatio=config.uniqueness_ratio,
+        speckleWindowSize=100,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
