@@ -20,7 +20,6 @@ from vo_testkit import (
     Spinner,
     StereoDriver,
     isolate_ros,
-    make_checkpoint,
     poison_model,
     stereo_messages,
     texture_frames,
@@ -38,11 +37,6 @@ pytestmark = pytest.mark.ros
 isolate_ros()
 FRAMES = texture_frames(12)
 WAIT = 30.0
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    return make_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt")
 
 
 @pytest.fixture

@@ -8,9 +8,7 @@ from vo_testkit import (
     INTRINSICS,
     PERIOD_NS,
     START_NS,
-    NodeRig,
     isolate_ros,
-    make_checkpoint,
     send_and_wait,
     stereo_messages,
     texture_frames,
@@ -29,18 +27,6 @@ FRAMES = texture_frames(6)
 WAIT = 30.0
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    return make_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt")
-
-
-@pytest.fixture
-def rig(checkpoint):
-    nodes = NodeRig(checkpoint)
-    yield nodes
-    nodes.close()
-
-
 def brighter(image: np.ndarray) -> np.ndarray:
     return np.clip(image.astype(np.int16) + 120, 0, 255).astype(np.uint8)
 
@@ -56,8 +42,8 @@ def offline_base_poses(indices):
     return np.stack(poses)
 
 
-def test_diagnostics_name_the_node_and_camera_and_warn_while_camera_info_is_missing(rig):
-    node, driver, recorder = rig.start()
+def test_diagnostics_name_the_node_and_camera_and_warn_while_camera_info_is_missing(node_rig):
+    node, driver, recorder = node_rig.start()
     wait_until(lambda: recorder.latest_health() is not None, WAIT, "a /diagnostics message")
     health = recorder.latest_health()
     assert health.name == "vo_node: visual odometry"
@@ -79,9 +65,11 @@ def test_diagnostics_name_the_node_and_camera_and_warn_while_camera_info_is_miss
     assert recorder.latest_health().level == DiagnosticStatus.OK
 
 
-def test_a_lost_frame_publishes_the_held_pose_as_unknown_and_tracking_comes_back(rig, tmp_path):
+def test_a_lost_frame_publishes_the_held_pose_as_unknown_and_tracking_comes_back(
+    node_rig, tmp_path
+):
     """Frame 3 jumps in brightness: lost, counted, its odometry the held pose at 1e9."""
-    node, driver, recorder = rig.start(trajectory_file=str(tmp_path / "trajectory.txt"))
+    node, driver, recorder = node_rig.start(trajectory_file=str(tmp_path / "trajectory.txt"))
     send_and_wait(driver, recorder, FRAMES[:3])
     before = recorder.count("odom")
     driver.send(*[brighter(image) for image in FRAMES[3]], START_NS + 3 * PERIOD_NS)

@@ -10,9 +10,7 @@ from vo_testkit import (
     INTRINSICS,
     PERIOD_NS,
     START_NS,
-    NodeRig,
     isolate_ros,
-    make_checkpoint,
     send_and_wait,
     texture_frames,
     tiny_model,
@@ -28,18 +26,6 @@ pytestmark = pytest.mark.ros
 isolate_ros()
 FRAMES = texture_frames(5)
 LIVE = {f.name for f in dataclasses.fields(NodeSettings) if f.metadata["live"]}
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    return make_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt")
-
-
-@pytest.fixture
-def rig(checkpoint):
-    rig = NodeRig(checkpoint)
-    yield rig
-    rig.close()
 
 
 def set_one(node, name, value):
@@ -60,8 +46,8 @@ def offline_base_poses(switch_at: int, config: OdometerConfig) -> np.ndarray:
     return np.stack(poses)
 
 
-def test_refine_iterations_set_at_run_time_reach_the_odometer_from_the_next_frame(rig):
-    node, driver, recorder = rig.start()
+def test_refine_iterations_set_at_run_time_reach_the_odometer_from_the_next_frame(node_rig):
+    node, driver, recorder = node_rig.start()
     send_and_wait(driver, recorder, FRAMES[:2])
     assert set_one(node, "refine_iterations", 0).successful
     assert node.get_parameter("refine_iterations").value == 0
@@ -73,8 +59,8 @@ def test_refine_iterations_set_at_run_time_reach_the_odometer_from_the_next_fram
     assert not np.allclose(poses, unchanged, atol=1e-6)  # the change made a difference
 
 
-def test_publish_depth_set_off_at_run_time_stops_the_depth_output(rig):
-    node, driver, recorder = rig.start()
+def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
+    node, driver, recorder = node_rig.start()
     send_and_wait(driver, recorder, FRAMES[:2])
     wait_until(lambda: recorder.count("depth") == 2, 30, "the depth of two frames")
     assert set_one(node, "publish_depth", False).successful
@@ -94,8 +80,8 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(rig):
         ("path_max_length", 7, lambda node: node._path.maxlen == 7),
     ],
 )
-def test_a_live_parameter_reaches_the_part_that_uses_it(rig, name, value, took_effect):
-    node, _, _ = rig.start()
+def test_a_live_parameter_reaches_the_part_that_uses_it(node_rig, name, value, took_effect):
+    node, _, _ = node_rig.start()
     result = set_one(node, name, value)
     assert result.successful, result.reason
     assert getattr(node.settings, name) == value and took_effect(node)
@@ -139,8 +125,8 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         ("reset_every", 0),
     ],
 )
-def test_a_structural_parameter_is_read_only(rig, name, value):
-    node, _, _ = rig.start()
+def test_a_structural_parameter_is_read_only(node_rig, name, value):
+    node, _, _ = node_rig.start()
     before = node.get_parameter(name).value
     result = set_one(node, name, value)
     assert not result.successful and "read-only" in result.reason
@@ -160,8 +146,8 @@ def test_a_structural_parameter_is_read_only(rig, name, value):
         ("fallback_baseline", 1e-9, "fallback_baseline=1e-09"),
     ],
 )
-def test_a_bad_value_is_refused_with_its_reason(rig, name, value, words):
-    node, _, _ = rig.start()
+def test_a_bad_value_is_refused_with_its_reason(node_rig, name, value, words):
+    node, _, _ = node_rig.start()
     before = node.settings
     result = set_one(node, name, value)
     assert not result.successful and words in result.reason, result.reason
@@ -169,8 +155,8 @@ def test_a_bad_value_is_refused_with_its_reason(rig, name, value, words):
     assert node.get_parameter(name).value == getattr(before, name)
 
 
-def test_ranges_are_declared_in_the_descriptors(rig):
-    node, _, _ = rig.start()
+def test_ranges_are_declared_in_the_descriptors(node_rig):
+    node, _, _ = node_rig.start()
     [depth_every, warn_period, checkpoint] = node.describe_parameters(
         ["depth_every", "warn_period", "checkpoint"]
     )

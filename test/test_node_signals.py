@@ -19,7 +19,6 @@ from vo_testkit import (
     StereoDriver,
     bag_topic_arguments,
     isolate_ros,
-    make_checkpoint,
     texture_frames,
     wait_until,
 )
@@ -31,11 +30,6 @@ isolate_ros()
 ROOT = Path(__file__).resolve().parents[1]
 FRAMES = texture_frames(3)
 WAIT = 30.0
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    return make_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt")
 
 
 def feed(frames) -> None:

@@ -11,9 +11,7 @@ from vo_testkit import (
     INTRINSICS,
     PERIOD_NS,
     START_NS,
-    NodeRig,
     isolate_ros,
-    make_checkpoint,
     send_and_wait,
     texture_frames,
     tiny_model,
@@ -84,22 +82,10 @@ class _Broadcaster:
         self._sent.append(transform)
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    return make_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt")
-
-
-@pytest.fixture
-def rig(checkpoint):
-    rig = NodeRig(checkpoint)
-    yield rig
-    rig.close()
-
-
-def run(rig, tf2: StandInTf2 | None, **overrides):
+def run(node_rig, tf2: StandInTf2 | None, **overrides):
     """Feed FRAMES to a node on ``tf2``; return its odometry messages."""
     loader = (lambda: None) if tf2 is None else tf2.tf2
-    _, driver, recorder = rig.start({"tf2_loader": loader}, **overrides)
+    _, driver, recorder = node_rig.start({"tf2_loader": loader}, **overrides)
     send_and_wait(driver, recorder, FRAMES)
     return recorder.get("odom")
 
@@ -122,9 +108,9 @@ def test_the_two_mounts_give_different_base_poses():
     assert not np.allclose(offline_base_poses(URDF_MOUNT), offline_base_poses(PARAMETER_MOUNT))
 
 
-def test_odom_to_base_is_broadcast_at_each_left_stamp_with_the_mount_found_in_tf(rig, capfd):
+def test_odom_to_base_is_broadcast_at_each_left_stamp_with_the_mount_found_in_tf(node_rig, capfd):
     tf = StandInTf2({("base_link", CAMERA): URDF_MOUNT})
-    odometry = run(rig, tf, camera_tf_timeout=0.5)
+    odometry = run(node_rig, tf, camera_tf_timeout=0.5)
     assert tf.lookups == [("base_link", CAMERA, 0.5)]  # looked up once, at the first frame
     assert [(t.header.frame_id, t.child_frame_id) for t in tf.sent] == [("odom", "base_link")] * 3
     assert [stamp_to_ns(t.header.stamp) for t in tf.sent] == STAMPS
@@ -136,9 +122,9 @@ def test_odom_to_base_is_broadcast_at_each_left_stamp_with_the_mount_found_in_tf
     assert f"base_link -> {CAMERA} from TF" in capfd.readouterr().err
 
 
-def test_without_the_mount_in_tf_the_parameters_are_used_and_said_so(rig, capfd):
+def test_without_the_mount_in_tf_the_parameters_are_used_and_said_so(node_rig, capfd):
     tf = StandInTf2({})
-    odometry = run(rig, tf, camera_tf_timeout=0.0)
+    odometry = run(node_rig, tf, camera_tf_timeout=0.0)
     poses = np.stack([pose_to_matrix(m.pose.pose) for m in odometry])
     np.testing.assert_allclose(poses, offline_base_poses(PARAMETER_MOUNT), atol=1e-9)
     assert len(tf.lookups) == 1 and tf.static_sent == []
@@ -148,11 +134,11 @@ def test_without_the_mount_in_tf_the_parameters_are_used_and_said_so(rig, capfd)
     assert "using the base_to_camera_* parameters" in warnings[0]
 
 
-def test_publish_camera_tf_broadcasts_the_parameters_mount_once_and_looks_nothing_up(rig):
+def test_publish_camera_tf_broadcasts_the_parameters_mount_once_and_looks_nothing_up(node_rig):
     tf = StandInTf2({("base_link", CAMERA): URDF_MOUNT})
     translation, rotation = [0.3, -0.1, 1.2], [-0.56, 0.43, -0.45, 0.55]
     odometry = run(
-        rig,
+        node_rig,
         tf,
         publish_camera_tf=True,
         base_to_camera_translation=translation,
@@ -168,16 +154,16 @@ def test_publish_camera_tf_broadcasts_the_parameters_mount_once_and_looks_nothin
     np.testing.assert_allclose(poses, offline_base_poses(URDF_MOUNT), atol=1e-9)
 
 
-def test_publish_tf_off_sends_nothing_but_still_finds_the_mount_in_tf(rig):
+def test_publish_tf_off_sends_nothing_but_still_finds_the_mount_in_tf(node_rig):
     tf = StandInTf2({("base_link", CAMERA): URDF_MOUNT})
-    odometry = run(rig, tf, publish_tf=False)
+    odometry = run(node_rig, tf, publish_tf=False)
     assert tf.sent == [] and tf.static_sent == []
     poses = np.stack([pose_to_matrix(m.pose.pose) for m in odometry])
     np.testing.assert_allclose(poses, offline_base_poses(URDF_MOUNT), atol=1e-9)
 
 
-def test_without_tf2_ros_the_node_runs_on_the_parameters_and_warns_once(rig, capfd):
-    odometry = run(rig, None)
+def test_without_tf2_ros_the_node_runs_on_the_parameters_and_warns_once(node_rig, capfd):
+    odometry = run(node_rig, None)
     poses = np.stack([pose_to_matrix(m.pose.pose) for m in odometry])
     np.testing.assert_allclose(poses, offline_base_poses(PARAMETER_MOUNT), atol=1e-9)
     err = capfd.readouterr().err

@@ -3,18 +3,13 @@
 import pytest
 import torch
 from rclpy.parameter import Parameter
-from vo_testkit import Spinner, isolate_ros, make_checkpoint
+from vo_testkit import Spinner, isolate_ros
 
 from sganvo_ros.ros.node import VoNode
 
 pytestmark = pytest.mark.ros
 isolate_ros()
 INPUTS = ("left/image_rect", "right/image_rect", "left/camera_info", "right/camera_info")
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    return make_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt")
 
 
 @pytest.fixture
