@@ -5,9 +5,6 @@ Ctrl-C does, after the trajectory file is written.
 """
 
 import signal
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 import rclpy
@@ -17,17 +14,17 @@ from vo_testkit import (
     Recorder,
     Spinner,
     StereoDriver,
-    bag_topic_arguments,
     isolate_ros,
     texture_frames,
     wait_until,
 )
 
 from sganvo_ros.pose_file import read_poses
+from sganvo_ros.ros.demo import start_vo_node, stop_vo_node
+from sganvo_ros.ros.node_settings import bag_topic_parameters
 
 pytestmark = pytest.mark.ros
 isolate_ros()
-ROOT = Path(__file__).resolve().parents[1]
 FRAMES = texture_frames(3)
 WAIT = 30.0
 
@@ -52,26 +49,20 @@ def feed(frames) -> None:
 def test_a_shutdown_signal_writes_the_trajectory_and_exits_0(checkpoint, tmp_path, signum):
     trajectory = tmp_path / "trajectory.txt"
     log_path = tmp_path / "vo_node.log"
-    with log_path.open("w") as log:
-        node = subprocess.Popen(
-            [sys.executable, "-m", "sganvo_ros.ros.node", "--ros-args"]
-            + ["-p", f"checkpoint:={checkpoint}", "-p", f"trajectory_file:={trajectory}"]
-            + ["-p", "qos_reliability:=reliable", "-p", "publish_depth:=false"]
-            + bag_topic_arguments(),
-            cwd=ROOT,
-            stdout=log,
-            stderr=log,
-        )
-        try:
-            feed(FRAMES)
-            node.send_signal(signum)
-            node.wait(timeout=WAIT)
-        finally:
-            if node.poll() is None:
-                node.kill()
-                node.wait()
+    parameters = {
+        "checkpoint": checkpoint,
+        "trajectory_file": trajectory,
+        "qos_reliability": "reliable",
+        "publish_depth": "false",
+        **bag_topic_parameters(),
+    }
+    node = start_vo_node(parameters, log_path)
+    try:
+        feed(FRAMES)
+    finally:
+        returncode = stop_vo_node(node, timeout_s=WAIT, signum=signum)
     text = log_path.read_text()
-    assert node.returncode == 0, text
+    assert returncode == 0, text
     assert f"{signum.name} received: shutting down" in text
     frames, _ = read_poses(trajectory)
     assert list(frames) == [0, 1, 2]

@@ -133,10 +133,12 @@ def start_vo_node(parameters: dict[str, object], log: Path) -> subprocess.Popen:
         return subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT)
 
 
-def stop_vo_node(process: subprocess.Popen, timeout_s: float = 30.0) -> int:
-    """Stop it as Ctrl-C does (it writes its trajectory file on the way out)."""
+def stop_vo_node(
+    process: subprocess.Popen, timeout_s: float = 30.0, signum: int = signal.SIGINT
+) -> int:
+    """Stop it as Ctrl-C (or ``signum``) does: it writes its trajectory file on the way out."""
     if process.poll() is None:
-        process.send_signal(signal.SIGINT)
+        process.send_signal(signum)
     try:
         return process.wait(timeout=timeout_s)
     except subprocess.TimeoutExpired:
