@@ -6,8 +6,10 @@ no fusion), so a good composite cannot hide the network inside it.
 
 Drives: synthetic ones rendered by ``sganvo-synth`` into a cache folder (seed 909, which no
 training drive uses): a random drive, sharp turns, stop-and-go, highway speeds, exposure
-steps with more sensor noise, a random drive at KITTI's full 1241x376, and drives along the
-real KITTI 09 and 10 trajectories from ``../shared`` (skipped when absent). ``--kitti
+steps with more sensor noise, a random drive at KITTI's full 1241x376, one random path
+filmed through KITTI's rig and through ZED-, RealSense- and OAK-D-like stereo cameras
+(``rig_*``), a still and a slow-starting robot (``*_zed``), and drives along the real KITTI
+09 and 10 trajectories from ``../shared`` (skipped when absent). ``--kitti
 ROOT:SEQ`` (repeatable) compares on KITTI odometry folders of one's own instead: colour or
 gray, any size; depth is scored where ``depth_2/`` has it, trajectories where
 ``poses/SEQ.txt`` exists, and ``-`` stands where there is nothing to score against.
@@ -42,6 +44,7 @@ from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate
 from sganvo_ros.evaluate.snippets import snippet_ate_matched
 from sganvo_ros.evaluate.trajectory import OdometryEvalConfig, evaluate_matched, match_trajectories
 from sganvo_ros.pose_file import read_poses, write_poses
+from sganvo_ros.vo.network_input import cropped
 
 LOG = logging.getLogger("compare")
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,9 +63,10 @@ class SynthDrive:
     name: str
     profile: str = "random"
     trajectory: str | None = None  # a KITTI sequence of ../shared's poses to drive along
-    size: tuple[int, int] = BENCH_SIZE
+    size: tuple[int, int] | None = BENCH_SIZE  # None: the rig's own size
     sensor: SensorModel = SensorModel()
-    full_size: bool = False  # fewer frames: --full-size-frames
+    frames_option: str | None = None  # fewer frames: --full-size-frames or --rig-frames
+    rig: str = "kitti"  # a sganvo-synth --rig preset
 
 
 SYNTH_DRIVES = (
@@ -71,7 +75,18 @@ SYNTH_DRIVES = (
     SynthDrive("stop_and_go", profile="stop_and_go"),
     SynthDrive("highway", profile="highway"),
     SynthDrive("exposure_noise", sensor=STRESS_SENSOR),
-    SynthDrive("random_1241x376", size=KITTI_SIZE, full_size=True),
+    SynthDrive("random_1241x376", size=KITTI_SIZE, frames_option="full_size_frames"),
+    # One random path filmed through KITTI's rig and through robot stereo cameras of other
+    # shapes (sganvo-synth --rig): the odometer should do about as well through each.
+    SynthDrive("rig_kitti", frames_option="rig_frames"),
+    SynthDrive("rig_zed", size=None, frames_option="rig_frames", rig="zed"),
+    SynthDrive("rig_d435", size=None, frames_option="rig_frames", rig="realsense_d435"),
+    SynthDrive("rig_oak_d", size=None, frames_option="rig_frames", rig="oak_d"),
+    # A camera that stands still, and a robot that waits, then creeps off (ZED-like rig).
+    SynthDrive("still_zed", profile="still", size=None, frames_option="rig_frames", rig="zed"),
+    SynthDrive(
+        "slow_start_zed", profile="slow_start", size=None, frames_option="rig_frames", rig="zed"
+    ),
     SynthDrive("kitti09", trajectory="09"),
     SynthDrive("kitti10", trajectory="10"),
 )
@@ -143,7 +158,10 @@ def run_method(method: str, sequence: Sequence, checkpoint: str | None, out: Pat
                     None
                     if truth is None
                     else evaluate_depth_map(
-                        truth, estimate.depth, depth_scores.config, str(position)
+                        cropped(truth, estimate.input_crop),
+                        estimate.depth,
+                        depth_scores.config,
+                        str(position),
                     )
                 )
                 if scored is not None:
@@ -176,8 +194,8 @@ def _drive_frames(drive: SynthDrive, args: argparse.Namespace) -> int | None:
 
     Without ``--frames``, trajectory drives are whole and the random ones 600 frames.
     """
-    if drive.full_size:
-        return args.full_size_frames
+    if drive.frames_option is not None:
+        return getattr(args, drive.frames_option)
     if drive.trajectory is None:
         return args.frames or 600
     return args.frames
@@ -185,6 +203,7 @@ def _drive_frames(drive: SynthDrive, args: argparse.Namespace) -> int | None:
 
 def _synth_sequences(args: argparse.Namespace) -> list[Sequence]:
     """Render (or reuse) the asked synthetic drives; KITTI-trajectory drives need ../shared."""
+    from sganvo_ros.data.camera_rig import make_rig
     from sganvo_ros.data.synth import synthesize
 
     sequences = []
@@ -210,6 +229,7 @@ def _synth_sequences(args: argparse.Namespace) -> list[Sequence]:
                 trajectory,
                 drive.sensor,
                 profile=drive.profile,
+                rig=None if drive.rig == "kitti" else make_rig(drive.rig),
             )
         sequences.append(Sequence(drive.name, root))
     return sequences
@@ -265,6 +285,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, help="frames per drive (default: whole drives)")
     parser.add_argument(
         "--full-size-frames", type=int, default=100, help="frames of the 1241x376 drive"
+    )
+    parser.add_argument(
+        "--rig-frames", type=int, default=200, help="frames of the rig_* and *_zed drives"
     )
     names = [drive.name for drive in SYNTH_DRIVES]
     parser.add_argument(

@@ -7,7 +7,12 @@ process (as deployed); a recorder here notes when each odometry message arrives.
 per second counts odometry messages over the time they span. The odometer-only figure is
 ``Odometer.step`` in this process with the node's torch thread count. Prints a markdown table.
 
-    .venv/bin/python bench/node_latency.py [--checkpoint C] [--rates 10 30] [--frames 100]
+    .venv/bin/python bench/node_latency.py [--checkpoint C] [--rates 10 30] [--frames 100] \
+        [--size 1241x376] [--encoding mono8] [--large-images-profile]
+
+``--size`` renders the drive at that size (KITTI's full 1241x376, say), ``--encoding`` sends
+it as ``rgb8`` or ``mono8``, and ``--large-images-profile`` gives this process and
+``vo_node`` ``config/fastdds_large_images.xml`` (README, "Big images over DDS").
 
 Without ``--checkpoint`` the shipped model is used, or (not installed yet) a randomly
 initialised ``lite`` network, which takes the same time per frame.
@@ -22,6 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import rclpy
 from machine import cpu_name
@@ -40,6 +46,8 @@ from sganvo_ros.ros.conversion import (
 from sganvo_ros.ros.demo import OutputRecorder, start_vo_node, stop_vo_node
 from sganvo_ros.ros.node_settings import bag_topic_parameters
 
+LARGE_IMAGES_PROFILE = Path(__file__).resolve().parents[1] / "config/fastdds_large_images.xml"
+
 
 def _checkpoint(path: str, work: Path) -> tuple[Path, str]:
     if path:
@@ -57,8 +65,9 @@ def _checkpoint(path: str, work: Path) -> tuple[Path, str]:
 class StereoSender:
     """Publishes a frame's four messages, stamped now."""
 
-    def __init__(self, node, frames) -> None:
+    def __init__(self, node, frames, encoding: str = "rgb8") -> None:
         topics = StereoTopics()
+        self.encoding = encoding
         qos = QoSProfile(depth=10)
         self.node = node
         self.publishers = [
@@ -95,13 +104,18 @@ class StereoSender:
             (
                 left_info,
                 right_info,
-                array_to_image(frame.left, "rgb8", left_header),
-                array_to_image(frame.right, "rgb8", right_header),
+                self._image(frame.left, left_header),
+                self._image(frame.right, right_header),
             ),
             strict=True,
         ):
             publisher.publish(msg)
         return stamp_ns
+
+    def _image(self, rgb: np.ndarray, header: Header) -> Image:
+        if self.encoding == "mono8":
+            return array_to_image(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), "mono8", header)
+        return array_to_image(rgb, "rgb8", header)
 
 
 def measure_node(sender, recorder, rate_hz: float, count: int) -> dict:
@@ -158,8 +172,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", type=float, nargs="+", default=[10.0, 30.0], help="Hz")
     parser.add_argument("--frames", type=int, default=100, help="frames sent per rate")
     parser.add_argument("--size", default="416x128", help="camera WIDTHxHEIGHT")
+    parser.add_argument("--encoding", choices=("rgb8", "mono8"), default="rgb8")
+    parser.add_argument(
+        "--large-images-profile",
+        action="store_true",
+        help="Fast DDS with config/fastdds_large_images.xml here and in vo_node",
+    )
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if args.large_images_profile:  # before this process's DDS participant starts
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LARGE_IMAGES_PROFILE)
     from sganvo_ros.data.synth import parse_size, synthesize
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -172,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         node = start_vo_node(parameters, work / "node.log")
         try:
             sender = StereoSender(
-                rclpy.create_node("bench_sender", context=recorder.context), frames
+                rclpy.create_node("bench_sender", context=recorder.context), frames, args.encoding
             )
             sender.wait_for_node()
             measure_node(sender, recorder, 10.0, 20)  # warm-up: first steps are slower
@@ -183,7 +205,11 @@ def main(argv: list[str] | None = None) -> int:
         threads = max(1, (os.cpu_count() or 1) - 1)  # vo_node's default torch_threads
         odometer_mean, odometer_p95 = measure_odometer(checkpoint, frames, threads)
     machine = f"{cpu_name()}, {os.cpu_count()} cores"
-    print(f"vo_node over DDS, {args.size} stereo, {label}, on {machine}\n")
+    transport = "fastdds_large_images.xml" if args.large_images_profile else "Fast DDS defaults"
+    print(
+        f"vo_node over DDS, {args.size} {args.encoding} stereo, {transport}, {label}, "
+        f"on {machine}\n"
+    )
     print("| input rate | sent | received | frames/s | latency p50 | latency p95 |")
     print("|---:|---:|---:|---:|---:|---:|")
     for r in results:

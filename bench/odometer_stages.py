@@ -35,6 +35,7 @@ from sganvo_ros.evaluate.trajectory import (
     evaluate_matched,
     match_trajectories,
 )
+from sganvo_ros.vo.network_input import cropped
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,7 +80,8 @@ def main() -> None:
             )
             seconds.append(time.perf_counter() - start)
             poses.append(estimate.t_odom_cam)
-            scored = evaluate_depth_map(depth, estimate.depth, depth_scores.config)
+            truth = cropped(depth, estimate.input_crop)
+            scored = evaluate_depth_map(truth, estimate.depth, depth_scores.config)
             if scored is not None:
                 depth_scores.images.append(scored)
         numbers = np.array([f.index for f in frames])

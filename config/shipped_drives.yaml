@@ -49,6 +49,15 @@ train:
   - {name: r11, frames: 400, seed: 3011}
   - {name: r12, frames: 400, seed: 3012}
   - {name: r13, frames: 400, seed: 3013}
+  # Added for the version 2.1 fine-tune: sharp corners (7-12 m radius, up to 7 deg a frame),
+  # where version 2 turned the wrong way on t10b, and stops, where a still camera must stay
+  # still; two of them through a noisier sensor with exposure steps.
+  - {name: s00, profile: sharp_turns, frames: 300, seed: 4000}
+  - {name: s01, profile: sharp_turns, frames: 300, seed: 4001}
+  - {name: s02, profile: sharp_turns, frames: 300, seed: 4002, noise: 0.01, exposure_step: 0.3}
+  - {name: s03, profile: sharp_turns, frames: 300, seed: 4003}
+  - {name: g00, profile: stop_and_go, frames: 300, seed: 4100}
+  - {name: g01, profile: stop_and_go, frames: 300, seed: 4101, noise: 0.01, exposure_step: 0.3}
 
 validation:
   # Scored during training (its first 200 frames); the lowest t_rel of the network alone

@@ -58,6 +58,11 @@
     refine_finest_level: 1    # [live, 0..refine_levels - 1] last level aligned: 1 = half size
                               # (10 frames/s on 2 CPU cores), 0 = full size (about 60 ms more a
                               # frame there, a little better)
+    stereo_matcher: semi-global  # [live] semi-global or block (faster, a better motion on the
+                              # synthetic drives, a worse depth: docs/odometer_speed.md)
+    input_fit: crop           # an image whose shape differs from the network's (416x128): crop
+                              # (the centred band of the network's aspect, then a resize; square
+                              # pixels stay square) or stretch (a plain resize)
     stereo_depth: true        # [live] correct the network's depth wherever stereo matching of the
                               # pair measures disparity (beyond the paper, which uses the right
                               # camera for training only); false = the network's depth alone
@@ -65,12 +70,17 @@
     trajectory_file: ""       # KITTI-format camera trajectory for sganvo-eval ("" = none), written
                               # at shutdown (SIGINT or SIGTERM); the 13-number indexed form if
                               # frames were dropped or failed
-    # Covariance (diagonal, per frame): these standard deviations, multiplied by
-    # max(1, stereo residual / stereo_residual_reference), where the stereo residual is the mean
-    # |I_left - I_right warped by the left disparity| (intensities in [0, 1]). The pose
-    # covariance is the sum of the per-frame ones since the reset (a random walk). [live]
-    step_translation_stddev: 0.05   # [1e-6, 100] m per frame
-    step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame
+    # Covariance [live]. A refined frame's step covariance is the photometric alignment's
+    # sigma^2 H^-1 times covariance_scale, plus (covariance_scale_stddev x the step length)^2
+    # along the step; both were fitted so that the normalised error (NEES) is about 1
+    # (bench/covariance_consistency.py). Published on the base: the pose's in odom, the
+    # twist's in base_frame (REP-105). A frame without a kept refinement falls back to the
+    # fixed deviations below, multiplied by max(1, stereo residual / stereo_residual_reference)
+    # (the mean |I_left - I_right warped|, intensities in [0, 1]).
+    covariance_scale: 24.0          # [1e-6, 1e6]
+    covariance_scale_stddev: 0.02   # [0, 10]
+    step_translation_stddev: 0.05   # [1e-6, 100] m per frame, fallback
+    step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame, fallback
     stereo_residual_reference: 0.1  # [1e-6, 1]
     # Lost tracking [live]: a frame no motion explains is published as the held pose with a
     # covariance of 1e9 (unknown to a filter), and leaves path, trajectory, depth and TF out;

@@ -3,6 +3,7 @@
     python scripts/render_drives.py --drives config/shipped_drives.yaml --out runs/shipped_data \
         [--poses ../shared/data/kitti_odometry_gt_poses] [--jobs 2] [--only train]
 
+The drive entries are those of :mod:`sganvo_ros.data.drive_list`.
 Writes ``OUT/kitti`` (one KITTI sequence per drive, named after it) and ``OUT/bags/NAME``.
 A drive already rendered and bagged is kept, so an interrupted run continues where it was.
 Prints nothing but a progress bar and, at the end, one line per group with its drive count.
@@ -20,13 +21,11 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import torch
-import yaml
 from tqdm import tqdm
 
+from sganvo_ros.data.drive_list import GROUPS, read_drive_list, render_drive
 from sganvo_ros.data.kitti2bag import convert
-from sganvo_ros.data.synth import synthesize
 
-GROUPS = ("train", "validation", "test")
 LOG = logging.getLogger("render_drives")
 
 
@@ -35,22 +34,11 @@ def render_one(drive: dict, out: Path, poses: Path) -> str:
     torch.set_num_threads(1)
     logging.getLogger("sganvo_ros").setLevel(logging.WARNING)
     name = str(drive["name"])
-    kitti = out / "kitti"
     bag = out / "bags" / name
-    if not (kitti / "poses" / f"{name}.txt").exists():
-        shutil.rmtree(kitti / "sequences" / name, ignore_errors=True)
-        trajectory = drive.get("trajectory")
-        synthesize(
-            kitti,
-            name,
-            frames=int(drive["frames"]),
-            seed=int(drive["seed"]),
-            trajectory=None if trajectory is None else poses / f"{trajectory}.txt",
-            start=int(drive.get("start", 0)),
-        )
+    render_drive(drive, out / "kitti", poses)
     if not (bag / "metadata.yaml").exists():
         shutil.rmtree(bag, ignore_errors=True)
-        convert(kitti, name, bag)
+        convert(out / "kitti", name, bag)
     return name
 
 
@@ -65,9 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", choices=GROUPS, action="append", help="render these groups")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    groups = yaml.safe_load(args.drives.read_text())
+    groups = read_drive_list(args.drives)
     wanted = args.only or list(GROUPS)
-    drives = [d for group in wanted for d in groups.get(group, [])]
+    drives = [d for group in wanted for d in groups[group]]
     # Fresh worker processes that read TQDM_DISABLE at import: one bar, this one's.
     os.environ["TQDM_DISABLE"] = "1"
     spawn = multiprocessing.get_context("spawn")
@@ -76,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         for job in tqdm(as_completed(jobs), total=len(jobs), desc="drives", unit="drive"):
             job.result()
     for group in wanted:
-        LOG.info("%s: %d drives in %s", group, len(groups.get(group, [])), args.out / "bags")
+        LOG.info("%s: %d drives in %s", group, len(groups[group]), args.out / "bags")
     return 0
 
 

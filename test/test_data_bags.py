@@ -29,6 +29,7 @@ from sganvo_ros.data.kitti2bag import main as kitti2bag
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.geometry import scale_intrinsics
 from sganvo_ros.pose_file import read_poses
+from sganvo_ros.vo.network_input import InputFit
 
 FRAMES = 12
 
@@ -82,10 +83,19 @@ def test_round_trip_is_bit_exact(kitti, bag):
         assert window["baseline"].item() == np.float32(frames[0].baseline)
         assert bool(window["has_gt_pose"])
 
-    small = next(iter(StereoWindowDataset(bag, WindowConfig(width=104, height=48))))
+    stretched = WindowConfig(width=104, height=48, input_fit="stretch")
+    small = next(iter(StereoWindowDataset(bag, stretched)))
     expected = scale_intrinsics(torch.from_numpy(frames[0].intrinsics), 104 / 208, 48 / 64)
     assert small["left"].shape == (3, 3, 48, 104)
     assert torch.equal(small["intrinsics"], expected.float())
+    # the default fit is the odometer's: the centred 139x64 band of 208x64, then the resize
+    small = next(iter(StereoWindowDataset(bag, WindowConfig(width=104, height=48))))
+    fit = InputFit.choose((208, 64), (104, 48), "crop")
+    assert fit.crop == (34, 0, 139, 64) and small["left"].shape == (3, 3, 48, 104)
+    expected = torch.from_numpy(fit.intrinsics(frames[0].intrinsics)).float()
+    assert torch.equal(small["intrinsics"], expected)
+    pixels = (small["left"][0].permute(1, 2, 0) * 255).round().to(torch.uint8).numpy()
+    np.testing.assert_array_equal(pixels, fit.image(frames[0].left))
 
 
 def test_sqlite3_bag_and_bare_storage_files_read_the_same(kitti, bag, tmp_path):

@@ -74,3 +74,27 @@ def test_cli_profile_renders_its_drive(tmp_path):
     )
     poses = KittiSequence(tmp_path, "00").poses
     assert _steps(poses).min() > 2.7
+
+
+def test_still_never_moves_but_has_a_street_ahead():
+    drive = random_drive(FRAMES, 909, RATE_HZ, PROFILES["still"])
+    np.testing.assert_array_equal(drive.poses, np.tile(np.eye(4), (FRAMES, 1, 1)))
+    np.testing.assert_allclose(drive.times, np.arange(FRAMES) / RATE_HZ)
+    assert drive.path[:, 2].max() > 100.0  # the world builder's road runs on ahead
+
+
+@pytest.mark.parametrize("seed", [909, 910, 911])
+def test_slow_start_stands_two_to_four_seconds_then_creeps_off(seed):
+    poses = random_drive(300, seed, RATE_HZ, PROFILES["slow_start"]).poses
+    still = [np.array_equal(poses[0], pose) for pose in poses]
+    standing = still.index(False)  # the first frame that moved
+    assert 2.0 <= standing / RATE_HZ <= 4.1 and not any(still[standing:])
+    speeds = _steps(poses) * RATE_HZ
+    assert speeds[standing - 1] < 0.1 and 0.3 < speeds.max() < 1.2  # gently up to walking pace
+    assert 0.0 < _yaw_rate_deg_s(poses).max() < 10.0  # it turns, gently
+
+
+def test_cli_lists_the_still_profiles(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "random,sharp_turns,slow_start,still,stop_and_go}" in capsys.readouterr().out

@@ -28,6 +28,7 @@ from sganvo_ros.data.stereo_source import open_stereo_source
 from sganvo_ros.data.topics import StereoTopics
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros.conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
+from sganvo_ros.vo.covariance import conjugate_covariance
 from sganvo_ros.vo.odometer import Odometer
 
 pytestmark = pytest.mark.ros
@@ -37,14 +38,14 @@ FRAMES = 30
 
 def _offline(checkpoint, bag):
     odometer = Odometer.from_checkpoint(checkpoint)
-    stamps, poses = [], []
+    stamps, estimates = [], []
     for frame in open_stereo_source(bag):
         estimate = odometer.step(
             frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
         )
         stamps.append(frame.stamp_ns)
-        poses.append(estimate.t_odom_cam)
-    return stamps, np.stack(poses)
+        estimates.append(estimate)
+    return stamps, estimates
 
 
 def test_played_bag_gives_the_offline_trajectory_without_drops(tmp_path):
@@ -91,7 +92,8 @@ def test_played_bag_gives_the_offline_trajectory_without_drops(tmp_path):
     assert node.returncode == 0, log
     assert status["dropped"] == "0" and status["pairs"] == str(FRAMES), status
 
-    stamps, offline = _offline(checkpoint, bag)
+    stamps, estimates = _offline(checkpoint, bag)
+    offline = np.stack([e.t_odom_cam for e in estimates])
     odometry = recorder.get("odom")
     assert [stamp_to_ns(m.header.stamp) for m in odometry] == stamps
     t_base_cam = extrinsic_matrix([0.0, 0.0, 0.0], [-0.5, 0.5, -0.5, 0.5])
@@ -99,6 +101,25 @@ def test_played_bag_gives_the_offline_trajectory_without_drops(tmp_path):
     recorded = np.stack([pose_to_matrix(m.pose.pose) for m in odometry])
     np.testing.assert_allclose(recorded, expected, atol=1e-5)
     assert np.abs(offline[-1][:3, 3]).max() > 1e-4  # the trajectory is not trivially still
+
+    # The covariances are the offline ones (covariance.txt's step covariance), on the base.
+    assert sum(e.covariance_source == "alignment" for e in estimates) >= FRAMES // 2
+    for message, estimate in zip(odometry, estimates, strict=True):
+        dt2 = (estimate.dt_s or 1.0) ** 2
+        twist = conjugate_covariance(estimate.step_covariance, estimate.t_prev_cur, t_base_cam)
+        pose = conjugate_covariance(estimate.pose_covariance, estimate.t_odom_cam, t_base_cam)
+        np.testing.assert_allclose(
+            np.reshape(message.twist.covariance, (6, 6)),
+            twist / dt2,
+            rtol=1e-6,
+            atol=1e-6 * np.abs(twist / dt2).max(),
+        )
+        np.testing.assert_allclose(
+            np.reshape(message.pose.covariance, (6, 6)),
+            pose,
+            rtol=1e-6,
+            atol=1e-6 * np.abs(pose).max(),
+        )
 
     frames, written = read_poses(trajectory)  # written on shutdown, for sganvo-eval
     assert list(frames) == list(range(FRAMES))

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from vo_testkit import make_checkpoint, synthetic_drive
 
+from sganvo_ros.covariance_file import read_covariances
 from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.kitti2bag import convert
 from sganvo_ros.evaluate.cli import main
@@ -36,12 +37,16 @@ def test_kitti_folder_gives_trajectory_depth_and_scores(inputs, tmp_path, capsys
     )
     frames, poses = read_poses(out / "trajectory.txt")
     assert list(frames) == list(range(FRAMES))
+    covariance_frames, covariances = read_covariances(out / "covariance.txt")
+    assert list(covariance_frames) == list(range(FRAMES)) and not covariances[0].any()
     odometer = Odometer.from_checkpoint(checkpoint)
-    for frame, pose in zip(open_stereo_source(root, "00"), poses, strict=True):
+    sources = open_stereo_source(root, "00")
+    for frame, pose, covariance in zip(sources, poses, covariances, strict=True):
         estimate = odometer.step(
             frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
         )
         np.testing.assert_allclose(pose, estimate.t_odom_cam, atol=1e-8)
+        np.testing.assert_allclose(covariance, estimate.step_covariance, rtol=1e-9, atol=0)
     assert len(list((out / "depth").glob("*.png"))) == FRAMES
     assert len((out / "times.txt").read_text().split()) == FRAMES
     assert (out / "top_view.png").stat().st_size > 0
@@ -49,8 +54,11 @@ def test_kitti_folder_gives_trajectory_depth_and_scores(inputs, tmp_path, capsys
     assert report["frames"] == FRAMES
     assert report["odometry"]["ate_m"] > 0
     assert report["depth"]["images"] == FRAMES and report["depth"]["abs_rel"] > 0
+    consistency = report["covariance_consistency"]
+    assert consistency["frames"] == FRAMES - 1 and consistency["unscored"]["first"] == 1
+    assert all(consistency[part]["mean_nees"] > 0 for part in ("full", "translation", "rotation"))
     table = capsys.readouterr().out
-    assert "ATE m" in table and "Abs Rel" in table and "yaw corr" in table
+    assert "ATE m" in table and "Abs Rel" in table and "yaw corr" in table and "NEES" in table
 
     # The network alone, scored in the same pass: what refine_iterations 0 gives.
     _, network_poses = read_poses(out / "trajectory_network.txt")
@@ -119,11 +127,14 @@ def test_failed_frames_are_counted_and_left_out_of_every_score(
     kept = [f for f in range(FRAMES) if f not in (3, 4)]
     assert frames.tolist() == kept  # indexed form: the failed frames have no line
     assert len(read_poses(out / "trajectory_network.txt")[0]) == FRAMES - 2
+    assert read_covariances(out / "covariance.txt")[0].tolist() == kept  # line for line
     assert len((out / "times.txt").read_text().split()) == FRAMES - 2
     assert len(list((out / "depth").glob("*.png"))) == FRAMES - 2
     report = json.loads((out / "metrics.json").read_text())
     assert report["frames"] == FRAMES and report["failed_frames"] == 2
     assert report["failed_frame_indices"] == [3, 4]
+    # frame 5's motion starts from frame 2, the last one the odometer took, and is scored so
+    assert report["covariance_consistency"]["frames"] == FRAMES - 3
     for part in (report, report["network"]):
         assert part["odometry"]["missing_frames"] == 2
         assert part["odometry"]["evaluated_frames"] == FRAMES - 2

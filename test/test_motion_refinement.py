@@ -71,7 +71,8 @@ def test_a_diverging_refinement_is_reported_and_the_start_kept(pairs, monkeypatc
     """Increments that move the frame out of view: the end cost says so, the start stays."""
     previous, current, depth, k, truth = pairs[0]
     away = pose_vec_to_mat(torch.tensor([50.0, 0.0, 0.0, 0.0, 0.0, 0.0])).double()
-    monkeypatch.setattr(motion_refinement, "_gauss_newton_step", lambda *args: away)
+    step = motion_refinement._Step(away, torch.eye(6, dtype=torch.float64), 1e-4)
+    monkeypatch.setattr(motion_refinement, "_gauss_newton_step", lambda *args: step)
     result = refine_motion(previous, current, depth, truth, k, RefinementConfig(iterations=2))
     assert not result.kept and result.motion is truth
     assert result.end_cost == math.inf > result.start_cost
@@ -113,3 +114,21 @@ def test_config_round_trip_and_unknown_keys():
         RefinementConfig.from_dict({"bogus": 1})
     with pytest.raises(ValueError):
         RefinementConfig(levels=0)
+
+
+def test_a_still_camera_stays_still_from_a_step_forward(pairs):
+    """The same image twice, started a metre forward (what a pose network may say): no motion."""
+    _, current, depth, k, _ = pairs[1]
+    forward = pose_vec_to_mat(torch.tensor([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    result = refine_motion(current, current, depth, forward, k, RefinementConfig())
+    assert result.kept and result.end_cost < 1e-6
+    torch.testing.assert_close(result.motion, torch.eye(4, dtype=result.motion.dtype))
+    # without the still candidate the alignment may settle anywhere near the start
+    moving = refine_motion(current, current, depth, forward, k, RefinementConfig(try_still=False))
+    assert _error(result.motion, torch.eye(4))[0] <= _error(moving.motion, torch.eye(4))[0]
+
+
+def test_a_moving_camera_is_never_taken_for_a_still_one(pairs):
+    for previous, current, depth, k, truth in pairs:
+        result = refine_motion(previous, current, depth, truth, k, RefinementConfig())
+        assert _error(result.motion, truth)[0] < 0.05

@@ -151,7 +151,8 @@ def test_outputs_carry_the_left_stamp_and_match_the_offline_odometer(rig, tmp_pa
     assert depth.header.frame_id == info.header.frame_id == "camera_color_left"
     assert stamp_to_ns(depth.header.stamp) == stamp_to_ns(info.header.stamp) == stamps[-1]
     k = np.asarray(info.k).reshape(3, 3)
-    np.testing.assert_allclose(k[0], INTRINSICS[0] * 96 / 160)
+    # the default fit crops 144x48 (the network's 3:1) out of 160x48 from x = 8, then resizes
+    np.testing.assert_allclose(k[0], (INTRINSICS[0] - [0, 0, 8]) * 96 / 144)
     np.testing.assert_allclose(k[1], INTRINSICS[1] * 32 / 48)
 
     wait_until(lambda: recorder.latest_status().get("processed") == "5", WAIT, "status")

@@ -18,8 +18,7 @@ from vo_testkit import (
 
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros.conversion import camera_to_base, extrinsic_matrix, pose_to_matrix, stamp_to_ns
-from sganvo_ros.ros.node import LOST_VARIANCE
-from sganvo_ros.vo.odometer import Odometer
+from sganvo_ros.vo.odometer import LOST_VARIANCE, Odometer
 
 pytestmark = pytest.mark.ros
 isolate_ros()
@@ -97,7 +96,7 @@ def test_a_lost_frame_publishes_the_held_pose_as_unknown_and_tracking_comes_back
     # the frames around it go on as if the lost frame never came
     tracked = [pose_to_matrix(odometry[i].pose.pose) for i in (0, 1, 2, 4)]
     np.testing.assert_allclose(tracked, offline_base_poses([0, 1, 2, 4]), atol=1e-9)
-    assert max(np.asarray(odometry[4].pose.covariance)) < 1
+    assert max(np.asarray(odometry[4].pose.covariance)) < 1e-6 * LOST_VARIANCE  # known again
     assert len(recorder.get("path")[-1].poses) == 4
     wait_until(lambda: recorder.count("depth") == 4, WAIT, "depth of the tracked frames")
     status = node.status()

@@ -94,11 +94,14 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "refine_levels",
         "refine_finest_level",
         "stereo_depth",
+        "stereo_matcher",
         "path_max_length",
         "publish_depth",
         "depth_every",
         "fallback_intrinsics",
         "fallback_baseline",
+        "covariance_scale",
+        "covariance_scale_stddev",
         "step_translation_stddev",
         "step_rotation_stddev",
         "stereo_residual_reference",
@@ -106,6 +109,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "warn_period",
     }
     structural = {"checkpoint", "device", "torch_threads", "qos_reliability", "qos_depth"}
+    structural |= {"input_fit"}
     structural |= {"odom_frame", "base_frame", "camera_frame", "publish_tf", "publish_camera_tf"}
     structural |= {"base_to_camera_translation", "base_to_camera_rotation", "camera_tf_timeout"}
     structural |= {"reset_every", "trajectory_file", "status_period"}

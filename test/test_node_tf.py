@@ -15,6 +15,7 @@ from vo_testkit import (
     send_and_wait,
     texture_frames,
     tiny_model,
+    wait_until,
 )
 
 from sganvo_ros.ros.conversion import (
@@ -87,6 +88,9 @@ def run(node_rig, tf2: StandInTf2 | None, **overrides):
     loader = (lambda: None) if tf2 is None else tf2.tf2
     _, driver, recorder = node_rig.start({"tf2_loader": loader}, **overrides)
     send_and_wait(driver, recorder, FRAMES)
+    if tf2 is not None and overrides.get("publish_tf", True):
+        # the worker sends a frame's TF just after its odometry message
+        wait_until(lambda: len(tf2.sent) == len(FRAMES), 10, "the odom -> base transforms")
     return recorder.get("odom")
 
 

@@ -19,7 +19,10 @@ from vo_testkit import (
 
 from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.vo.covariance import compose_covariance
+from sganvo_ros.vo.network_input import cropped
 from sganvo_ros.vo.odometer import (
+    LOST_VARIANCE,
     FrameFailure,
     Odometer,
     OdometerConfig,
@@ -57,11 +60,21 @@ def test_first_frame_is_the_origin_and_poses_chain():
     assert np.all(np.isfinite(depth)) and np.all(depth > 0)
 
 
-def test_intrinsics_are_scaled_with_the_resize():
-    estimate = _run(Odometer(tiny_model()), FRAMES[:1])[0]
-    sx, sy = TINY_CONFIG.width / FRAMES[0][0].shape[1], TINY_CONFIG.height / FRAMES[0][0].shape[0]
+def test_intrinsics_follow_the_fit_to_the_network_size():
+    height, width = FRAMES[0][0].shape[:2]
+    stretched = _run(Odometer(tiny_model(), OdometerConfig(input_fit="stretch")), FRAMES[:1])[0]
+    sx, sy = TINY_CONFIG.width / width, TINY_CONFIG.height / height
     expected = INTRINSICS * np.array([[sx, sx, sx], [1, sy, sy], [1, 1, 1]])
-    np.testing.assert_allclose(estimate.intrinsics, expected, rtol=1e-6)
+    np.testing.assert_allclose(stretched.intrinsics, expected, rtol=1e-6)
+    assert stretched.input_crop == (0, 0, width, height)
+    # the default crops the band of the network's aspect (96x32 = 3:1 of 160x48) first
+    estimate = _run(Odometer(tiny_model()), FRAMES[:1])[0]
+    x0, y0, crop_width, crop_height = estimate.input_crop
+    assert (crop_width, crop_height) == (144, 48) and (x0, y0) == (8, 0)
+    scale = TINY_CONFIG.width / crop_width
+    shifted = INTRINSICS - np.array([[0, 0, x0], [0, 0, y0], [0, 0, 0]])
+    np.testing.assert_allclose(estimate.intrinsics, shifted * [[scale] * 3, [1, scale, scale],
+                                                               [1, 1, 1]], rtol=1e-6)  # fmt: skip
     tensor = _network_input(Odometer(tiny_model()), FRAMES[0][0])
     assert tuple(tensor.shape) == (1, 3, TINY_CONFIG.height, TINY_CONFIG.width)
     assert 0.0 <= float(tensor.min()) and float(tensor.max()) <= 1.0
@@ -128,8 +141,11 @@ def test_reset_starts_a_new_trajectory():
     assert again[0].index == 0
 
 
-def test_stereo_residual_inflates_the_covariance():
-    config = OdometerConfig(stereo_residual_reference=0.01, stereo_depth=False)
+def test_stereo_residual_inflates_the_fixed_covariance():
+    """Without the refinement a step has the fixed fallback, inflated by the stereo residual."""
+    config = OdometerConfig(
+        stereo_residual_reference=0.01, stereo_depth=False, refine_iterations=0
+    )
     odometer = Odometer(tiny_model(), config)
     left, right = FRAMES[0]
     odometer.step(left, right, INTRINSICS, START_NS, BASELINE)
@@ -138,6 +154,7 @@ def test_stereo_residual_inflates_the_covariance():
     assert 0.0 < estimate.stereo_residual < 1.0 and factor > 1.0
     expected = np.diag([(0.05 * factor) ** 2] * 3 + [(0.005 * factor) ** 2] * 3)
     np.testing.assert_allclose(estimate.step_covariance, expected)
+    assert estimate.covariance_source == "fixed"
 
     mono = Odometer(tiny_model(), config)
     mono.step(left, None, INTRINSICS, START_NS, BASELINE)
@@ -176,22 +193,48 @@ def test_stereo_depth_fusion_brings_the_depth_to_the_rendered_truth(tmp_path):
     def abs_rel(config):
         odometer = Odometer(tiny_model(), config)
         estimate = odometer.step(frame.left, frame.right, frame.intrinsics, 1, frame.baseline)
-        size = (truth.shape[1], truth.shape[0])
+        seen = cropped(truth, estimate.input_crop)
+        size = (seen.shape[1], seen.shape[0])
         depth = cv2.resize(estimate.depth, size, interpolation=cv2.INTER_LINEAR)
-        mask = (truth > 1e-3) & (truth < 80)
+        mask = (seen > 1e-3) & (seen < 80)
         depth = np.clip(depth[mask], 1e-3, 80)
-        return float(np.mean(np.abs(depth - truth[mask]) / truth[mask]))
+        return float(np.mean(np.abs(depth - seen[mask]) / seen[mask]))
 
     assert abs_rel(OdometerConfig(stereo_depth=True)) < 0.5 * abs_rel(
         OdometerConfig(stereo_depth=False)
     )
 
 
-def test_pose_covariance_grows_as_a_random_walk():
+def test_pose_covariance_composes_the_step_covariances_along_the_chain():
     estimates = _run(Odometer(tiny_model()), [(left, None) for left, _ in FRAMES])
+    assert not estimates[0].pose_covariance.any() and estimates[0].covariance_source == "first"
+    expected, pose = np.zeros((6, 6)), np.eye(4)
+    for estimate in estimates[1:]:
+        expected = compose_covariance(
+            expected, pose, estimate.step_covariance, estimate.t_prev_cur
+        )
+        pose = pose @ estimate.t_prev_cur
+        np.testing.assert_allclose(estimate.pose_covariance, expected, rtol=1e-12)
     traces = [np.trace(e.pose_covariance) for e in estimates]
-    assert traces[0] == 0.0
-    np.testing.assert_allclose(np.diff(traces), 3 * (0.05**2 + 0.005**2))
+    assert np.all(np.diff(traces) > 0)  # drift only grows
+
+
+def test_a_refined_step_carries_the_alignments_covariance_scaled_as_configured():
+    """Kappa sigma^2 H^-1 plus the length uncertainty, and it follows the frame."""
+    raw_config = OdometerConfig(covariance_scale=1.0, covariance_scale_stddev=0.0)
+    raw = _run(Odometer(tiny_model(), raw_config), FRAMES[:5])
+    config = OdometerConfig(covariance_scale=30.0, covariance_scale_stddev=0.03)
+    scaled = _run(Odometer(tiny_model(), config), FRAMES[:5])
+    aligned = [i for i, e in enumerate(scaled) if e.covariance_source == "alignment"]
+    assert len(aligned) >= 3, [e.covariance_source for e in scaled]
+    for i in aligned:
+        translation = scaled[i].t_prev_cur[:3, 3]
+        expected = 30.0 * raw[i].step_covariance
+        expected[:3, :3] += 0.03**2 * np.outer(translation, translation)
+        np.testing.assert_allclose(scaled[i].step_covariance, expected, rtol=1e-9)
+        assert np.all(np.linalg.eigvalsh(scaled[i].step_covariance) > 0)
+    first, second = (raw[i].step_covariance for i in aligned[:2])
+    assert not np.allclose(first, second, rtol=1e-3)  # it depends on the images
 
 
 @pytest.mark.parametrize(
@@ -294,7 +337,8 @@ def test_tracked_frames_are_never_lost(drive):
     for estimate in texture + mono + synthetic:
         assert not estimate.tracking_lost, estimate.lost_reason
     assert texture[0].photometric_residual is None
-    assert all(0 < e.photometric_residual < 0.1 for e in texture[1:] + mono[1:] + synthetic[1:])
+    tracked = texture[1:] + mono[1:] + synthetic[1:]
+    assert all(0 < e.photometric_residual < 0.15 for e in tracked)  # the limit is 0.2
 
 
 def test_a_lost_frame_holds_the_pose_and_is_skipped():
@@ -312,6 +356,8 @@ def test_a_lost_frame_holds_the_pose_and_is_skipped():
     np.testing.assert_array_equal(estimate.network_t_prev_cur, np.eye(4))
     np.testing.assert_array_equal(estimate.t_odom_cam, expected[-1].t_odom_cam)
     np.testing.assert_array_equal(estimate.pose_covariance, expected[-1].pose_covariance)
+    assert estimate.covariance_source == "lost"
+    np.testing.assert_array_equal(estimate.step_covariance, LOST_VARIANCE * np.eye(6))
     assert lost.last_stamp_ns == START_NS + 2 * PERIOD_NS
     clean_next = clean.step(*FRAMES[4], INTRINSICS, START_NS + 4 * PERIOD_NS, BASELINE)
     lost_next = lost.step(*FRAMES[4], INTRINSICS, START_NS + 4 * PERIOD_NS, BASELINE)

@@ -64,6 +64,7 @@ def test_installed_vo_node_runs_with_the_installed_config(tmp_path, monkeypatch)
     assert executable.is_file() and os.access(executable, os.X_OK)
     config = Path(get_package_share_directory("sganvo_ros")) / "config" / "vo_node.yaml"
     assert config.is_file()
+    assert (config.parent / "fastdds_large_images.xml").is_file()  # for big images (README)
 
     checkpoint = make_checkpoint(tmp_path / "tiny.pt")
     log_path = tmp_path / "vo_node.log"

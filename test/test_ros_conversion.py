@@ -20,7 +20,6 @@ from sganvo_ros.ros.conversion import (
     ns_to_stamp,
     odometry_msg,
     pose_to_matrix,
-    rotate_covariance,
     stamp_to_ns,
     transform_msg,
     transform_to_matrix,
@@ -287,10 +286,3 @@ def test_twist_from_motion_divides_by_dt():
     np.testing.assert_allclose(linear, [8.0, 0.0, 0.0])
     np.testing.assert_allclose(angular, [0.0, 0.0, 1.0], atol=1e-12)
     assert np.all(twist_from_motion(motion, None)[0] == 0)
-
-
-def test_rotate_covariance_moves_variances_between_axes():
-    covariance = np.diag([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
-    rotated = rotate_covariance(covariance, FORWARD_OPTICAL_ROTATION)
-    # optical z (forward, variance 3) becomes base x
-    np.testing.assert_allclose(np.diag(rotated), [3.0, 1.0, 2.0, 6.0, 4.0, 5.0])

@@ -85,6 +85,8 @@ def test_unknown_keys_are_named(tmp_path, text, named):
         ("validation: {best_metric: a1}\n", "validation.best_metric"),
         ("model: {preset: huge}\n", "huge"),
         ("optim: [1, 2]\n", "optim"),
+        ("data: {input_fit: stretch}\n", "validation.odometer.input_fit"),
+        ("data: {input_fit: letterbox}\n", r"data.input_fit \(crop or stretch\)"),
     ],
 )
 def test_bad_values_are_named(tmp_path, text, named):

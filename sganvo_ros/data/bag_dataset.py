@@ -12,7 +12,7 @@ split.
 Each window is a dict of tensors:
 
 * ``left``, ``right``: ``[N, 3, H, W]`` float32 RGB in [0, 1]
-* ``intrinsics``: ``[3, 3]`` float32, scaled to the network size (``geometry.scale_intrinsics``)
+* ``intrinsics``: ``[3, 3]`` float32, fitted to the network size as the odometer's input is
 * ``baseline``: float32 scalar, metres
 * ``stamps``: ``[N]`` int64 nanoseconds; ``index``: ``[N]`` int64 frame numbers in the bag
 * ``gt_pose``: ``[N, 4, 4]`` float64 ``T_world_cam`` (identity where unknown) and
@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import torch
 from torch.utils.data import IterableDataset, get_worker_info
@@ -40,8 +39,8 @@ from sganvo_ros.data.counted_warning import CountedWarning
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.frame import StereoFrame
 from sganvo_ros.data.topics import StereoTopics
-from sganvo_ros.geometry import scale_intrinsics
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
+from sganvo_ros.vo.network_input import InputFit, check_input_fit
 
 LOG = logging.getLogger(__name__)
 
@@ -57,8 +56,10 @@ class WindowConfig:
     shuffle_buffer: int = 0
     topics: StereoTopics = field(default_factory=StereoTopics)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+    input_fit: str = "crop"  # as the odometer's: sganvo_ros.vo.network_input
 
     def __post_init__(self) -> None:
+        check_input_fit(self.input_fit)
         if self.window < 1 or self.stride < 1:
             raise ValueError(f"window ({self.window}) and stride ({self.stride}) must be >= 1")
         if self.width < 8 or self.height < 8:
@@ -98,19 +99,19 @@ def unusable_geometry(frame: StereoFrame) -> str | None:
     return None
 
 
-def resize_frame(frame: StereoFrame, width: int, height: int) -> tuple[np.ndarray, ...]:
-    """Return ``(left, right, K)`` at ``width`` x ``height``; unchanged when already that size."""
+def resize_frame(
+    frame: StereoFrame, width: int, height: int, input_fit: str = "crop"
+) -> tuple[np.ndarray, ...]:
+    """Return ``(left, right, K)`` at ``width`` x ``height``, fitted as the odometer fits them.
+
+    Unchanged when already that size. Training and inference must see the same pixels, so
+    this is :class:`~sganvo_ros.vo.network_input.InputFit`, the odometer's own fit.
+    """
     src_height, src_width = frame.left.shape[:2]
     if (src_width, src_height) == (width, height):
         return frame.left, frame.right, frame.intrinsics
-    shrink = width <= src_width and height <= src_height
-    mode = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
-    left = cv2.resize(frame.left, (width, height), interpolation=mode)
-    right = cv2.resize(frame.right, (width, height), interpolation=mode)
-    intrinsics = scale_intrinsics(
-        torch.from_numpy(frame.intrinsics), width / src_width, height / src_height
-    ).numpy()
-    return left, right, intrinsics
+    fit = InputFit.choose((src_width, src_height), (width, height), input_fit)
+    return fit.image(frame.left), fit.image(frame.right), fit.intrinsics(frame.intrinsics)
 
 
 class StereoWindowDataset(IterableDataset):
@@ -188,7 +189,8 @@ class StereoWindowDataset(IterableDataset):
 
     def _sample(self, frames: list[StereoFrame], number: int) -> dict[str, torch.Tensor]:
         width, height = self.config.width, self.config.height
-        resized = [resize_frame(frame, width, height) for frame in frames]
+        fit = self.config.input_fit
+        resized = [resize_frame(frame, width, height, fit) for frame in frames]
         poses = [frame.gt_pose for frame in frames]
         has_gt = all(pose is not None for pose in poses)
         window = Window(

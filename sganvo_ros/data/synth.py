@@ -2,7 +2,10 @@
 
 Writes ``sequences/XX/{image_2,image_3,depth_2}/NNNNNN.png``, ``calib.txt``, ``times.txt`` and
 ``poses/XX.txt`` under ``--out``: the demo's default data, the tests' and the benchmarks'.
-The same seed gives the same files.
+The same seed gives the same files. The drive is filmed through KITTI's rig, or through a
+robot's stereo camera (``--rig``: a ZED, a RealSense D435, an OAK-D; see
+:mod:`sganvo_ros.data.camera_rig`), which ``--size``, ``--fx``, ``--baseline`` and
+``--camera-height`` adjust; ``calib.txt`` and ``depth_2`` follow the rig.
 """
 
 from __future__ import annotations
@@ -19,8 +22,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from sganvo_ros.arguments import float_in_range, int_in_range
-from sganvo_ros.data.camera_rig import CameraRig, kitti_rig
+from sganvo_ros.arguments import float_in_range, int_in_range, positive_float
+from sganvo_ros.data.camera_rig import KITTI_DEFAULT_SIZE, RIGS, CameraRig, kitti_rig, make_rig
 from sganvo_ros.data.depth_png import write_depth_png
 from sganvo_ros.data.errors import DataError
 from sganvo_ros.data.kitti import write_calibration, write_rgb
@@ -138,17 +141,20 @@ def synthesize(
     out: str | Path,
     sequence: str = "00",
     frames: int | None = None,
-    size: tuple[int, int] = (416, 128),
+    size: tuple[int, int] | None = None,
     seed: int = 0,
     trajectory: str | Path | None = None,
     sensor: SensorModel | None = None,
     start: int = 0,
     profile: str = "random",
+    rig: CameraRig | None = None,
 ) -> Path:
     """Render a drive into the KITTI odometry layout under ``out``; return the sequence folder.
 
     ``frames`` defaults to the rest of ``trajectory`` from pose ``start``, or 200 frames of a
-    random drive of ``profile``. The sequence is rendered into a hidden folder beside its own
+    random drive of ``profile``. The drive is filmed through ``rig`` (``camera_rig.make_rig``),
+    or KITTI's rig at ``size`` (default 416x128); a rig has its own size, so a ``size`` given
+    with one must be the rig's. The sequence is rendered into a hidden folder beside its own
     and renamed into place at the end, so a failure or an interrupt never leaves a sequence
     that looks complete; a file system error is a :class:`DataError` naming the path.
     """
@@ -163,7 +169,13 @@ def synthesize(
         raise DataError(f"{folder}: already exists and is not empty")
     if frames is not None and frames < 1:
         raise DataError(f"--frames must be at least 1, got {frames}")
-    rig = kitti_rig(*size)
+    if rig is None:
+        rig = kitti_rig(*(size or KITTI_DEFAULT_SIZE))
+    elif size is not None and tuple(size) != (rig.width, rig.height):
+        raise DataError(
+            f"size {size[0]}x{size[1]} differs from the rig's {rig.width}x{rig.height}; "
+            "pass the size to make_rig instead"
+        )
     drive = make_drive(frames, seed, rig, Path(trajectory) if trajectory else None, start, profile)
     staging = folder.with_name(f".{sequence}.partial")
     shutil.rmtree(staging, ignore_errors=True)  # left by a run that was killed
@@ -195,7 +207,39 @@ def _parser() -> argparse.ArgumentParser:
         help=f"frames to render (default: the whole trajectory, or {DEFAULT_RANDOM_FRAMES})",
     )
     parser.add_argument(
-        "--size", type=parse_size, default="416x128", help="WIDTHxHEIGHT (default 416x128)"
+        "--rig",
+        choices=list(RIGS),
+        default="kitti",
+        help="the stereo camera to film with (default kitti: KITTI's, 0.54 m baseline, "
+        "1.65 m up; zed, realsense_d435, oak_d, zed_hd720: robots' cameras)",
+    )
+    parser.add_argument(
+        "--size",
+        type=parse_size,
+        default=None,
+        help="WIDTHxHEIGHT, the rig's intrinsics scaled to it (default: the rig's own; "
+        "416x128 for kitti)",
+    )
+    parser.add_argument(
+        "--fx",
+        type=positive_float,
+        default=None,
+        metavar="PIXELS",
+        help="focal length fx = fy at the final size, principal point kept (default: the rig's)",
+    )
+    parser.add_argument(
+        "--baseline",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="stereo baseline in metres, at most 2 (default: the rig's)",
+    )
+    parser.add_argument(
+        "--camera-height",
+        type=positive_float,
+        default=None,
+        metavar="M",
+        help="the camera's height above the road in metres, at most 5 (default: the rig's)",
     )
     parser.add_argument("--seed", type=int_in_range(0), default=0)
     parser.add_argument(
@@ -211,7 +255,8 @@ def _parser() -> argparse.ArgumentParser:
         "--profile",
         choices=sorted(PROFILES),
         default="random",
-        help="the random drive's shape (default random: mixed turns and speeds)",
+        help="the random drive's shape (default random: mixed turns and speeds; still: a "
+        "camera that never moves; slow_start: stands 2-4 s, then creeps off at walking pace)",
     )
     parser.add_argument(
         "--clean", action="store_true", help="no sensor noise and no exposure drift"
@@ -244,16 +289,18 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
+        rig = make_rig(args.rig, args.size, args.fx, args.baseline, args.camera_height)
         folder = synthesize(
             args.out,
             args.sequence,
             args.frames,
-            args.size,
+            None,
             args.seed,
             args.trajectory,
             _sensor(args),
             args.start,
             args.profile,
+            rig,
         )
     except (DataError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

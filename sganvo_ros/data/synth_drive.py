@@ -1,7 +1,10 @@
 """Camera drives for the synthetic world: smooth random ones, or a given KITTI trajectory.
 
 Random drives follow a named :class:`DriveProfile` (``PROFILES``): the default mixed drive,
-sharp turns, stop-and-go and highway speeds, so a benchmark can stress one motion at a time.
+sharp turns, stop-and-go and highway speeds, so a benchmark can stress one motion at a time;
+and a robot's: a camera standing still (``still``), or one that stands a few seconds and then
+creeps off at walking pace (``slow_start``), where odometry must report no motion while
+it stands.
 
 A drive is the left camera's poses (``T_world_cam``, the first frame at the origin, KITTI's
 convention: x right, y down, z forward), their times, and the road centreline the world is
@@ -25,8 +28,9 @@ class DriveProfile:
     """The ranges a random drive draws from; ``stop_every_s`` None means the car never stops.
 
     Turns and speeds are drawn from the seed's one stream in the same order for every
-    profile, so the default profile's drives stay as they were; stops have a stream of their
-    own.
+    profile, so the default profile's drives stay as they were; stops and the standing start
+    (``stand_first_s``, None: the car is moving at frame 0) have streams of their own. A speed
+    of 0 is a camera that never moves.
     """
 
     speed: tuple[float, float] = (4.0, 13.0)  # m/s, the targets drawn every few seconds
@@ -38,6 +42,8 @@ class DriveProfile:
     accel: float = 1.5  # m/s^2, speeding up and braking
     stop_every_s: tuple[float, float] | None = None  # driving time between stops
     stop_for_s: tuple[float, float] = (2.0, 4.0)  # standing still, once stopped
+    stand_first_s: tuple[float, float] | None = None  # standing still before driving off
+    first_turn_m: tuple[float, float] = (40.0, 90.0)  # the straight road before the first turn
 
 
 PROFILES = {
@@ -57,6 +63,17 @@ PROFILES = {
         turn_radius_m=(500.0, 1000.0),
         straight_m=(100.0, 300.0),
         lateral_accel=3.0,
+    ),
+    "still": DriveProfile(speed=(0.0, 0.0), start_speed=(0.0, 0.0)),
+    "slow_start": DriveProfile(
+        speed=(0.3, 1.0),
+        start_speed=(0.0, 0.0),
+        turn_deg=(15.0, 40.0),
+        turn_radius_m=(10.0, 20.0),
+        straight_m=(5.0, 15.0),
+        accel=0.3,
+        stand_first_s=(2.0, 4.0),
+        first_turn_m=(3.0, 8.0),
     ),
 }
 
@@ -88,7 +105,7 @@ def _curvature_profile(
 ) -> np.ndarray:
     """Curvature every ``step`` metres: the profile's straights and turns, eased in and out."""
     curvature = np.zeros(int(np.ceil(length / step)) + 1)
-    s = rng.uniform(40.0, 90.0)
+    s = rng.uniform(*profile.first_turn_m)
     while s < length:
         angle = np.radians(rng.uniform(*profile.turn_deg)) * rng.choice([-1.0, 1.0])
         radius = rng.uniform(*profile.turn_radius_m)
@@ -137,6 +154,13 @@ class _Stops:
         return True
 
 
+def _stand_first(profile: DriveProfile, seed: int) -> float:
+    """How long the car stands before it drives off (s), from a stream of its own."""
+    if profile.stand_first_s is None:
+        return 0.0
+    return float(np.random.default_rng([seed, 6]).uniform(*profile.stand_first_s))
+
+
 def random_drive(
     frames: int, seed: int, rate_hz: float = 10.0, profile: DriveProfile = PROFILES["random"]
 ) -> Drive:
@@ -161,6 +185,7 @@ def random_drive(
     next_change = rng.uniform(3.0, 8.0)
     lookahead = int(20.0 / step)
     stops = _Stops(profile, seed)
+    drive_off = _stand_first(profile, seed)
     for i in range(1, frames):
         if times[i] >= next_change:
             target = rng.uniform(*profile.speed)
@@ -168,14 +193,15 @@ def random_drive(
         here = min(int(arclength[i - 1] / step), curvature.size - 1)
         bend = np.abs(curvature[here : here + lookahead]).max(initial=1e-6)
         wanted = min(target, np.sqrt(profile.lateral_accel / max(bend, 1e-6)))
-        if stops.braking(times[i], speed):
+        if stops.braking(times[i], speed) or times[i] < drive_off:
             wanted = 0.0
         speed += np.clip(wanted - speed, -profile.accel * dt, profile.accel * dt)
         speeds[i] = speed
         arclength[i] = arclength[i - 1] + speed * dt
 
-    pitch = _smooth_wobble(times, np.radians(0.4), rng)
-    roll = _smooth_wobble(times, np.radians(0.4), rng)
+    moving = np.maximum(times - drive_off, 0.0)  # the body sways from driving off on
+    pitch = _smooth_wobble(moving, np.radians(0.4), rng)
+    roll = _smooth_wobble(moving, np.radians(0.4), rng)
     for i in np.flatnonzero(speeds[1:] == 0.0) + 1:  # a car standing still does not sway
         pitch[i], roll[i] = pitch[i - 1], roll[i - 1]
     poses = np.tile(np.eye(4), (frames, 1, 1))

@@ -5,10 +5,13 @@ over a bag, a KITTI odometry sequence or a KITTI raw drive, colour or gray (``--
 gray enters the network as three equal channels), and writes into ``--out``:
 ``trajectory.txt`` (KITTI form, the left camera in the first frame's camera frame),
 ``times.txt`` (a line per trajectory pose, seconds from the first frame),
+``covariance.txt`` (a line per trajectory pose, its step covariance:
+:mod:`sganvo_ros.covariance_file`),
 ``depth/NNNNNN.png`` (KITTI 16-bit depth PNGs at the network size), ``metrics.json`` and,
-with ground truth, ``gt.txt`` and ``top_view.png``. Odometry is scored when the source has
-ground-truth poses; depth when it is a KITTI root whose colour sequence has ``depth_2/``
-(the synthetic drives). The files appear only when the run
+with ground truth, ``gt.txt``, ``top_view.png`` and the covariance's consistency with the
+error (NEES, :mod:`sganvo_ros.evaluate.consistency`) in ``metrics.json``. Odometry is
+scored when the source has ground-truth poses; depth when it is a KITTI root whose colour
+sequence has ``depth_2/`` (the synthetic drives). The files appear only when the run
 succeeds: a run that fails part-way leaves ``--out`` as it was.
 
 A frame the odometer fails on (:class:`~sganvo_ros.vo.odometer.FrameFailure`: a non-finite
@@ -42,7 +45,9 @@ import numpy as np
 from tqdm import tqdm
 
 from sganvo_ros.arguments import int_in_range
+from sganvo_ros.covariance_file import write_covariances
 from sganvo_ros.evaluate.alignment import ALIGNMENTS
+from sganvo_ros.evaluate.consistency import CovarianceConsistency
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
 from sganvo_ros.evaluate.motion import motion_agreement
 from sganvo_ros.evaluate.plots import plot_top_view
@@ -118,6 +123,7 @@ def summary_table(report: dict) -> str:
         "yaw corr",
         "Abs Rel",
         "d<1.25",
+        "NEES",
     )
     rows = []
     paths = [("odometer", report)]
@@ -127,6 +133,7 @@ def summary_table(report: dict) -> str:
         odometry = part.get("odometry") or {}
         depth = part.get("depth") or {}
         motion = part.get("motion") or {}
+        consistency = (part.get("covariance_consistency") or {}).get("full") or {}
         rows.append(
             [
                 name,
@@ -139,6 +146,7 @@ def summary_table(report: dict) -> str:
                 motion.get("yaw_correlation"),
                 depth.get("abs_rel"),
                 depth.get("a1"),
+                consistency.get("mean_nees"),
             ]
         )
     return format_table(header, rows)
@@ -231,6 +239,8 @@ class OdometerPass:
     depth_scores: dict[str, DepthEvaluation] = field(
         default_factory=lambda: {path: DepthEvaluation(DepthEvalConfig()) for path in PATHS}
     )
+    covariances: list[np.ndarray] = field(default_factory=list)  # of each estimated step
+    consistency: CovarianceConsistency = field(default_factory=CovarianceConsistency.empty)
 
 
 def _step_source(
@@ -241,6 +251,7 @@ def _step_source(
     from sganvo_ros.data.depth_png import write_depth_png
     from sganvo_ros.data.kitti import KittiSequence
     from sganvo_ros.data.stereo_source import is_kitti_root, open_stereo_source
+    from sganvo_ros.vo.network_input import cropped
     from sganvo_ros.vo.odometer import FrameFailure
 
     kitti = (
@@ -249,6 +260,7 @@ def _step_source(
         else None
     )
     result = OdometerPass()
+    tracked_gt = None  # ground truth of the frame the next motion starts from
     source = open_stereo_source(args.bag, args.sequence, cameras=args.cameras)
     for position, frame in enumerate(tqdm(source, desc=f"odometry {name}", unit="frame")):
         if not result.frames:
@@ -270,12 +282,21 @@ def _step_source(
         result.stamps.append(frame.stamp_ns)
         result.poses["odometer"].append(estimate.t_odom_cam)
         result.poses["network"].append(estimate.network_t_odom_cam)
+        result.covariances.append(estimate.step_covariance)
+        if estimate.covariance_source in ("first", "lost"):
+            result.consistency.skip(estimate.covariance_source)
+        elif tracked_gt is not None and frame.gt_pose is not None:
+            truth = np.linalg.inv(tracked_gt) @ frame.gt_pose
+            result.consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
+        if not estimate.tracking_lost:
+            tracked_gt = frame.gt_pose
         if position % args.depth_every:
             continue
         write_depth_png(out / "depth" / f"{frame.index:06d}.png", estimate.depth)
         gt_depth = None if kitti is None else kitti.depth(position)
         if gt_depth is None:
             continue
+        gt_depth = cropped(gt_depth, estimate.input_crop)  # what the network saw
         for path, depth in (("odometer", estimate.depth), ("network", estimate.network_depth)):
             scores = result.depth_scores[path]
             scored = evaluate_depth_map(gt_depth, depth, scores.config, f"{frame.index}")
@@ -304,6 +325,10 @@ def _run_into(args: argparse.Namespace, odometer: Odometer, name: str, out: Path
     estimated = np.asarray(result.estimated)
     write_trajectory(out / "trajectory.txt", estimated, np.stack(result.poses["odometer"]))
     write_trajectory(out / "trajectory_network.txt", estimated, np.stack(result.poses["network"]))
+    contiguous = np.array_equal(estimated, np.arange(len(estimated)))
+    write_covariances(
+        out / "covariance.txt", np.stack(result.covariances), None if contiguous else estimated
+    )
     (out / "times.txt").write_text(
         "".join(f"{(s - result.first_stamp_ns) * 1e-9:.6f}\n" for s in result.stamps)
     )
@@ -353,6 +378,9 @@ def _run_into(args: argparse.Namespace, odometer: Odometer, name: str, out: Path
             "p95": float(np.percentile(result.seconds, 95)),
         },
         **parts["odometer"],
+        "covariance_consistency": (
+            result.consistency.to_dict() if result.consistency.errors else None
+        ),
         "network": parts["network"],
     }
     (out / "metrics.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")

@@ -228,14 +228,6 @@ def camera_to_base(t_odom_cam: np.ndarray, t_base_cam: np.ndarray) -> np.ndarray
     return t_base_cam @ t_odom_cam @ np.linalg.inv(t_base_cam)
 
 
-def rotate_covariance(covariance: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """Express a 6x6 ``[translation, rotation]`` covariance in axes rotated by ``rotation``."""
-    block = np.zeros((6, 6))
-    block[:3, :3] = rotation
-    block[3:, 3:] = rotation
-    return block @ covariance @ block.T
-
-
 def matrix_to_pose(transform: np.ndarray) -> Pose:
     pose = Pose()
     pose.position.x, pose.position.y, pose.position.z = (float(v) for v in transform[:3, 3])

@@ -43,6 +43,7 @@ from sganvo_ros.evaluate.run import score_odometry, summary_table, write_traject
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros.conversion import image_to_array, stamp_to_ns
 from sganvo_ros.ros.node_settings import bag_topic_parameters, resolve_checkpoint
+from sganvo_ros.vo.network_input import InputFit, cropped
 
 LOG = logging.getLogger("sganvo_ros.ros.demo")
 DEPTH_PNGS = 4
@@ -262,6 +263,9 @@ def _score(out, sequence, index_of_stamp, trajectory, recorder, status, checkpoi
         index = index_of_stamp[stamp_to_ns(received.msg.header.stamp)]
         depth = image_to_array(received.msg, "/depth/image")
         gt_depth = sequence.depth(index)
+        if gt_depth is not None:  # the part of the image the node's default crop kept
+            fit = InputFit.choose(gt_depth.shape[::-1], depth.shape[::-1], "crop")
+            gt_depth = cropped(gt_depth, fit.crop)
         scored = None if gt_depth is None else evaluate_depth_map(gt_depth, depth, depth_config)
         if scored is not None:
             depth_scores.images.append(scored)

@@ -9,7 +9,9 @@ so the output lags the camera by at most one frame. A bad message is counted und
 reason, warned about at most once per ``warn_period`` per reason, and never raises out of
 a callback; a frame whose estimate is not finite is counted as failed and publishes nothing.
 A frame that lost tracking publishes only its odometry: the held pose with a covariance of
-``LOST_VARIANCE`` (a filter such as robot_localization then gives it no weight).
+``LOST_VARIANCE`` (a filter such as robot_localization then gives it no weight). The
+covariances are the odometer's (:mod:`~sganvo_ros.vo.covariance`), moved onto the base:
+the pose's in ``odom``, the twist's in the child frame (REP-105), the step's divided by dt^2.
 SIGINT and SIGTERM both stop the node cleanly, writing ``trajectory_file``.
 
 Outputs (relative names): ``odom``, ``path``, ``depth/image``, ``depth/camera_info``;
@@ -61,16 +63,18 @@ from sganvo_ros.ros.conversion import (
     ns_to_stamp,
     odometry_msg,
     pose_stamped_msg,
-    rotate_covariance,
     stamp_to_ns,
     twist_from_motion,
 )
+from sganvo_ros.ros.dds_transport import large_image_advice
 from sganvo_ros.ros.node_parameters import check_change, declare_settings, settings_with
 from sganvo_ros.ros.node_settings import resolve_checkpoint
 from sganvo_ros.ros.node_status import NodeStatus, diagnostic_status
 from sganvo_ros.ros.transforms import RobotTransforms, Tf2, load_tf2
 from sganvo_ros.stop_signals import StopSignals
+from sganvo_ros.vo.covariance import conjugate_covariance
 from sganvo_ros.vo.odometer import (
+    LOST_VARIANCE,
     FrameFailure,
     Odometer,
     OdometerInputError,
@@ -79,7 +83,6 @@ from sganvo_ros.vo.odometer import (
 from sganvo_ros.vo.stereo_sync import LatestMailbox, StereoPairer
 
 SIGNAL_POLL_S = 0.1  # the spin loop looks for a shutdown signal this often
-LOST_VARIANCE = 1e9  # odometry covariance diagonal of a lost frame: "unknown" to a filter
 
 
 @dataclass
@@ -122,6 +125,7 @@ class VoNode(Node):
         self._right_baseline: float | None = None
         self._waiting: _Frame | None = None  # newest pair that waits for a CameraInfo
         self._sequence = 0  # stereo pairs formed, ever
+        self._transport_checked = False  # the first image is checked for big-image advice
         self._origin = 0  # the pair that is frame 0 of the current trajectory
         self._path: deque = deque(maxlen=s.path_max_length or None)
         self._trajectory: list[tuple[int, np.ndarray]] = []
@@ -206,6 +210,11 @@ class VoNode(Node):
             self.settings.left_image_topic if side == "left" else self.settings.right_image_topic
         )
         self._status.count(f"received_{side}")
+        if not self._transport_checked:
+            self._transport_checked = True
+            advice = large_image_advice(len(msg.data), self.settings.qos_reliability)
+            if advice:
+                self.get_logger().warning(advice)
         pixels = image_to_rgb(msg, topic)
         stamp_ns = stamp_to_ns(msg.header.stamp)
         with self._lock:
@@ -361,12 +370,14 @@ class VoNode(Node):
         odom_header = Header(stamp=stamp, frame_id=s.odom_frame)
         t_base_cam = self._transforms.base_to_camera(camera_frame, stamp)
         t_odom_base = camera_to_base(estimate.t_odom_cam, t_base_cam)
-        r_base_cam = t_base_cam[:3, :3]
         step_base = camera_to_base(estimate.t_prev_cur, t_base_cam)
         linear, angular = twist_from_motion(step_base, estimate.dt_s)
-        dt2 = (estimate.dt_s or 1.0) ** 2
-        pose_covariance = rotate_covariance(estimate.pose_covariance, r_base_cam)
-        twist_covariance = rotate_covariance(estimate.step_covariance, r_base_cam) / dt2
+        pose_covariance = conjugate_covariance(
+            estimate.pose_covariance, estimate.t_odom_cam, t_base_cam
+        )
+        twist_covariance = conjugate_covariance(
+            estimate.step_covariance, estimate.t_prev_cur, t_base_cam
+        ) / ((estimate.dt_s or 1.0) ** 2)
         if estimate.tracking_lost:  # the held pose and zero twist, marked unknown
             pose_covariance = twist_covariance = LOST_VARIANCE * np.eye(6)
         self._odom_pub.publish(

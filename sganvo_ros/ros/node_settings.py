@@ -28,7 +28,9 @@ from sganvo_ros.ros.conversion import (
     FOCAL_LENGTH_RANGE_PX,
     FORWARD_OPTICAL_ROTATION,
 )
+from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import OdometerConfig
+from sganvo_ros.vo.stereo_depth import MATCHERS
 
 TOPIC_PARAMETERS = (
     "left_image_topic",
@@ -122,6 +124,13 @@ class NodeSettings:
         default=True,
         **_doc("correct the network's depth by stereo matching (beyond the paper)", live=True),
     )
+    stereo_matcher: str = field(
+        default="semi-global", **_doc("stereo matcher: semi-global or block", live=True)
+    )
+    input_fit: str = field(
+        default="crop",
+        **_doc("an image of another shape: crop (the centred band, then resize) or stretch"),
+    )
     path_max_length: int = field(
         default=1000, **_doc("poses kept in path; 0 = all", (0, INT_MAX), live=True)
     )
@@ -145,18 +154,38 @@ class NodeSettings:
         default=0.0,
         **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait", live=True),
     )
+    covariance_scale: float = field(
+        default=24.0,
+        **_doc(
+            "factor on sigma^2 H^-1, the refinement's step covariance", (1e-6, 1e6), live=True
+        ),
+    )
+    covariance_scale_stddev: float = field(
+        default=0.02,
+        **_doc("relative std-dev of each step's length, added to it", (0.0, 10.0), live=True),
+    )
     step_translation_stddev: float = field(
         default=0.05,
-        **_doc("per-frame translation std-dev, m, of the covariance", (1e-6, 100.0), live=True),
+        **_doc(
+            "fallback per-frame translation std-dev, m, without refinement",
+            (1e-6, 100.0),
+            live=True,
+        ),
     )
     step_rotation_stddev: float = field(
         default=0.005,
-        **_doc("per-frame rotation std-dev, rad, of the covariance", (1e-6, 10.0), live=True),
+        **_doc(
+            "fallback per-frame rotation std-dev, rad, without refinement",
+            (1e-6, 10.0),
+            live=True,
+        ),
     )
     stereo_residual_reference: float = field(
         default=0.1,
         **_doc(
-            "stereo photometric residual above which covariance inflates", (1e-6, 1.0), live=True
+            "stereo photometric residual above which the fallback inflates",
+            (1e-6, 1.0),
+            live=True,
         ),
     )
     lost_stereo_residual: float = field(
@@ -226,6 +255,8 @@ class NodeSettings:
                 self.qos_reliability in ("best_effort", "reliable"),
                 "best_effort or reliable",
             ),
+            "stereo_matcher": (self.stereo_matcher in MATCHERS, " or ".join(MATCHERS)),
+            "input_fit": (self.input_fit in INPUT_FITS, " or ".join(INPUT_FITS)),
             "refine_finest_level": (
                 self.refine_finest_level < self.refine_levels,
                 "below refine_levels",
@@ -289,6 +320,10 @@ class NodeSettings:
             refine_levels=self.refine_levels,
             refine_finest_level=self.refine_finest_level,
             stereo_depth=self.stereo_depth,
+            stereo_matcher=self.stereo_matcher,
+            input_fit=self.input_fit,
+            covariance_scale=self.covariance_scale,
+            covariance_scale_stddev=self.covariance_scale_stddev,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,

@@ -25,6 +25,7 @@ from sganvo_ros.data.bag_reader import DEFAULT_TOLERANCE_S
 from sganvo_ros.data.topics import StereoTopics
 from sganvo_ros.losses import LossWeights
 from sganvo_ros.model import SGANVOConfig
+from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import OdometerConfig
 
 _EXPONENT_NUMBER = re.compile(r"[-+]?\d+(\.\d*)?[eE][-+]?\d+")
@@ -85,6 +86,7 @@ class DataSection:
     tolerance_s: float = DEFAULT_TOLERANCE_S
     max_gap_s: float = 0.5
     previous_frame: bool = True
+    input_fit: str = "crop"  # an image of another shape: as the odometer's input_fit
     topics: StereoTopics = field(default_factory=StereoTopics)
     augment: AugmentConfig = field(default_factory=_paper_augmentations)
 
@@ -105,6 +107,7 @@ class DataSection:
             shuffle_buffer=self.shuffle_buffer,
             topics=self.topics,
             augment=self.augment,
+            input_fit=self.input_fit,
         )
 
 
@@ -254,6 +257,12 @@ class TrainConfig:
             (
                 self.validation.max_frames is None or self.validation.max_frames >= 2,
                 "validation.max_frames",
+            ),
+            (self.data.input_fit in INPUT_FITS, f"data.input_fit ({' or '.join(INPUT_FITS)})"),
+            (
+                self.validation.odometer.input_fit == self.data.input_fit,
+                "validation.odometer.input_fit (the data's, data.input_fit: the network must "
+                "be scored on the pixels it is trained on)",
             ),
         ]
         bad = [name for ok, name in checks if not ok]

@@ -39,6 +39,7 @@ from sganvo_ros.evaluate.trajectory import (
 )
 from sganvo_ros.model import SGANVO
 from sganvo_ros.train.config import TrainConfig
+from sganvo_ros.vo.network_input import cropped
 from sganvo_ros.vo.odometer import FrameFailure, Odometer, OdometerConfig
 
 LOGGER = logging.getLogger(__name__)
@@ -126,6 +127,7 @@ def run_drive(
         gt_depth = depth_of(position) if depth_of is not None else None
         if gt_depth is None:
             continue
+        gt_depth = cropped(gt_depth, estimate.input_crop)  # what the network saw
         for path, depth in (("network", estimate.network_depth), ("odometer", estimate.depth)):
             scored = evaluate_depth_map(gt_depth, depth, depth_config, f"{name}:{position}")
             if scored is not None:

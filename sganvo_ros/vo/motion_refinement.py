@@ -11,6 +11,10 @@ precision. The refined motion is kept only when it lowers the photometric error;
 before and after, and the residual left, come back with it, so the odometer can tell a frame
 no motion explains (lost tracking) from one the alignment merely failed to improve.
 
+Standing still is always a candidate (``try_still``): a camera that does not move is
+explained best by no motion, and a network that predicts a step forward (it has seen
+stationary frames rarely) must not drag the alignment into a local minimum a step away.
+
 Coarse to fine over an image pyramid, on grey images, with Huber weights so occlusions and
 moving objects count less. The Jacobian is analytic, for a left perturbation
 ``T <- exp(delta) T`` of ``T_prev_cur``.
@@ -45,6 +49,7 @@ class RefinementConfig:
     max_depth_m: float = 60.0  # farther pixels constrain rotation only weakly; leave them out
     damping: float = 1e-4  # Levenberg-Marquardt damping, relative to the Hessian diagonal
     converged: float = 1e-5  # stop a level once an increment moves no entry more than this
+    try_still: bool = True  # standing still is a candidate too: kept when it explains more
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.levels < 1 or not 0 <= self.finest_level < self.levels:
@@ -90,6 +95,11 @@ class RefinementResult:
     start_cost: float  # of the start; inf when no pixel of it overlaps the previous image
     end_cost: float  # of the refined motion, kept or not (= start_cost when turned off)
     residual: float  # mean |I_t - I_{t-1}(warp)| in [0, 1] under ``motion``; inf: no overlap
+    # The last Gauss-Newton step's undamped normal matrix J^T W J [6, 6] of the perturbation
+    # ``exp([rho, phi]) T``, and the weighted residual variance there: what the covariance
+    # of a kept refinement is made of (:mod:`sganvo_ros.vo.covariance`). None when no step ran.
+    normal_matrix: torch.Tensor | None = None
+    residual_variance: float | None = None
 
 
 def _photometric(
@@ -129,6 +139,13 @@ def photometric_error(
     return _photometric(previous, current, depth, t_prev_cur, intrinsics, config)[0]
 
 
+@dataclass(frozen=True)
+class _Step:
+    update: torch.Tensor  # [4, 4] exp(delta), to apply on the left
+    normal_matrix: torch.Tensor  # [6, 6] J^T W J, undamped
+    residual_variance: float  # sum(w r^2) / (valid pixels - 6)
+
+
 def _gauss_newton_step(
     source: torch.Tensor,
     target: torch.Tensor,
@@ -136,7 +153,7 @@ def _gauss_newton_step(
     t_prev_cur: torch.Tensor,
     intrinsics: torch.Tensor,
     config: RefinementConfig,
-) -> torch.Tensor | None:
+) -> _Step | None:
     """One damped Gauss-Newton increment ``exp(delta)`` of ``t_prev_cur`` at one level.
 
     ``points``: the current frame's back-projected pixels ``[3, h*w]`` (far ones removed by
@@ -161,7 +178,8 @@ def _gauss_newton_step(
     inside = (u > -_BORDER_PX) & (u < width - 1 + _BORDER_PX)
     inside &= (v > -_BORDER_PX) & (v < height - 1 + _BORDER_PX)
     valid = inside & in_front
-    if int(valid.sum()) < 60:
+    count = int(valid.sum())
+    if count < 60:
         return None
     intensity, gx, gy = warped
     a, b = gx * fx, gy * fy
@@ -175,13 +193,14 @@ def _gauss_newton_step(
     weight = torch.clamp(config.huber_delta / residual.abs().clamp_min(1e-12), max=1.0)
     weight = weight * valid
     weighted = jacobian * weight[:, None]
-    hessian = jacobian.T @ weighted
+    normal_matrix = jacobian.T @ weighted
     gradient = weighted.T @ residual
-    hessian = hessian + config.damping * torch.diag(hessian.diagonal()) + 1e-9 * torch.eye(6)
-    delta = -torch.linalg.solve(hessian, gradient)
+    damped = normal_matrix + config.damping * torch.diag(normal_matrix.diagonal())
+    delta = -torch.linalg.solve(damped + 1e-9 * torch.eye(6), gradient)
     if not torch.isfinite(delta).all():
         return None
-    return pose_vec_to_mat(delta)
+    variance = float((weight * residual**2).sum()) / (count - 6)
+    return _Step(pose_vec_to_mat(delta), normal_matrix, variance)
 
 
 def refine_motion(
@@ -213,23 +232,39 @@ def refine_motion(
     targets = _pyramid(current_grey, config.levels)
     depths = _pyramid(depth, config.levels)
     estimate = t_prev_cur.double()  # float64, so composing increments keeps R orthonormal
+    last: _Step | None = None
     for level in reversed(range(config.finest_level, config.levels)):
         scale = 0.5**level
         k_level = scale_intrinsics(intrinsics, scale, scale)
         near = torch.where(depths[level] < config.max_depth_m, depths[level], 0.0)
         points = backproject(near, k_level[None])[0]
         for _ in range(config.iterations):
-            update = _gauss_newton_step(
+            step = _gauss_newton_step(
                 sources[level], targets[level], points, estimate, k_level, config
             )
-            if update is None:
+            if step is None:
                 break
-            estimate = update @ estimate
-            if (update - torch.eye(4, dtype=update.dtype)).abs().max() < config.converged:
+            last = step
+            estimate = step.update @ estimate
+            moved = (step.update - torch.eye(4, dtype=step.update.dtype)).abs().max()
+            if moved < config.converged:
                 break
     end_cost, end_residual = _photometric(
         previous_grey, current_grey, depth, estimate, intrinsics, config
     )
+    normal_matrix = None if last is None else last.normal_matrix
+    variance = None if last is None else last.residual_variance
+    if config.try_still:
+        still = torch.eye(4, dtype=estimate.dtype)
+        still_cost, still_residual = _photometric(
+            previous_grey, current_grey, depth, still, intrinsics, config
+        )
+        if still_cost < min(end_cost, start_cost):
+            estimate, end_cost, end_residual = still, still_cost, still_residual
     if end_cost < start_cost:
-        return RefinementResult(estimate, True, start_cost, end_cost, end_residual)
-    return RefinementResult(t_prev_cur, False, start_cost, end_cost, start_residual)
+        return RefinementResult(
+            estimate, True, start_cost, end_cost, end_residual, normal_matrix, variance
+        )
+    return RefinementResult(
+        t_prev_cur, False, start_cost, end_cost, start_residual, normal_matrix, variance
+    )

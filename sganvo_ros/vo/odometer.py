@@ -20,8 +20,9 @@ network's depth is corrected wherever the stereo pair measures disparity
 under and what the estimate returns. And a stereo photometric check: the disparity should
 map the right image onto the left one; the mean absolute residual of that warp grows where
 depth, and with it the metric scale of the motion, is unreliable. It inflates the reported
-covariance (see :class:`OdometerConfig`). Without a right image the depth, and with it the
-metric scale, is the network's alone, as in the paper's monocular test set-up.
+covariance of a step the refinement did not run on (:class:`OdometerConfig`). Without a
+right image the depth, and with it the metric scale, is the network's alone, as in the
+paper's monocular test set-up.
 
 Lost tracking: a frame whose stereo residual or photometric residual (after the refinement)
 is far out, or whose refinement diverged, comes back flagged (``lost_reason``) with the pose
@@ -38,7 +39,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -48,12 +48,15 @@ from sganvo_ros.geometry import (
     disparity_to_depth,
     mat_to_pose_vec,
     pose_vec_to_mat,
-    scale_intrinsics,
 )
 from sganvo_ros.model import SGANVO
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
+from sganvo_ros.vo.covariance import alignment_covariance, compose_covariance
 from sganvo_ros.vo.motion_refinement import RefinementConfig, RefinementResult, refine_motion
+from sganvo_ros.vo.network_input import InputFit, check_input_fit
 from sganvo_ros.vo.stereo_depth import StereoDepthConfig, StereoDepthFusion
+
+LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
 
 
 class OdometerInputError(ValueError):
@@ -76,17 +79,24 @@ class OdometerConfig:
     ``reset_every``: -1 resets the recurrent state every ``window`` frames of the model
     (the paper's N), 0 never resets, k > 0 resets every k frames.
 
-    Covariances are diagonal per step, in the previous camera's optical axes, ordered
-    ``[x, y, z, rx, ry, rz]``: standard deviations ``step_translation_stddev`` (m) and
-    ``step_rotation_stddev`` (rad) per frame, both multiplied by
-    ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given.
-    The pose covariance is the sum of the step covariances rotated into the odometry frame:
-    drift as a random walk from the first frame, growing with every frame since the reset.
+    Covariances (:mod:`sganvo_ros.vo.covariance`): a refined step's comes from the
+    alignment, ``covariance_scale`` times ``sigma^2 H^-1`` plus a relative length
+    uncertainty ``covariance_scale_stddev`` along the step, both calibrated so that the
+    normalised error is about 1 (``bench/covariance_consistency.py``). A step the refinement
+    did not run on or did not keep falls back to a diagonal one: standard deviations
+    ``step_translation_stddev`` (m) and ``step_rotation_stddev`` (rad), both multiplied by
+    ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given. A
+    lost frame's step has ``LOST_VARIANCE`` on the diagonal, "unknown" to a filter. The pose
+    covariance composes the steps' along the chain since the reset.
 
     ``refine_iterations`` / ``refine_levels`` / ``refine_finest_level``: Gauss-Newton
     iterations per pyramid level, pyramid levels, and the last level aligned (1 = half size,
     which keeps a 2-core CPU at 10 frames/s; 0 = full size, a little more accurate) of the
     photometric motion refinement; 0 iterations = the raw network.
+
+    ``input_fit``: how an image of another shape reaches the network size, ``crop`` (the
+    centred band of the network's aspect, then a resize: square pixels stay square) or
+    ``stretch`` (a plain resize); :mod:`sganvo_ros.vo.network_input`.
 
     ``stereo_depth``: fuse stereo matching into the network's depth when a right image is
     given (beyond the paper; false = the network's depth alone); ``stereo_matcher``: the
@@ -106,10 +116,13 @@ class OdometerConfig:
     refine_finest_level: int = 1
     stereo_depth: bool = True
     stereo_matcher: str = "semi-global"
+    input_fit: str = "crop"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
+    covariance_scale: float = 24.0  # fitted by bench/covariance_consistency.py
+    covariance_scale_stddev: float = 0.02
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
@@ -121,15 +134,21 @@ class OdometerConfig:
             raise ValueError(f"reset_every must be -1, 0 or positive, got {self.reset_every}")
         self.refinement()  # validates the refinement fields
         self.stereo()  # validates the matcher
+        check_input_fit(self.input_fit)
         positive = {
             "default_baseline": self.default_baseline,
             "step_translation_stddev": self.step_translation_stddev,
             "step_rotation_stddev": self.step_rotation_stddev,
             "stereo_residual_reference": self.stereo_residual_reference,
+            "covariance_scale": self.covariance_scale,
         }
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
+        if not (math.isfinite(self.covariance_scale_stddev) and self.covariance_scale_stddev >= 0):
+            raise ValueError(
+                f"covariance_scale_stddev must be >= 0, got {self.covariance_scale_stddev}"
+            )
         for name in ("lost_stereo_residual", "lost_photometric_residual"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0 (inf = off), got {getattr(self, name)}")
@@ -165,11 +184,13 @@ class OdometryEstimate:
     dt_s: float | None  # seconds since the previous frame; None for the first
     depth: np.ndarray  # [h, w] float32 metres at the network size
     intrinsics: np.ndarray  # [3, 3] intrinsics of ``depth`` (network size)
+    input_crop: tuple[int, int, int, int]  # x0, y0, width, height of the input ``depth`` covers
     stereo_residual: float | None  # None without a right image
     photometric_residual: float | None  # mean |I_t - I_{t-1}(warp)| under t_prev_cur; None first
     lost_reason: str | None  # why tracking was lost at this frame (pose held); None = tracking
     stereo_measured: float | None  # fraction of pixels stereo matching measured; None = off
     step_covariance: np.ndarray  # [6, 6] of t_prev_cur, previous camera axes
+    covariance_source: str  # of step_covariance: first, alignment, fixed (fallback) or lost
     pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
     hidden_reset: bool  # the reset policy zeroed the recurrent state before this frame
     # The network alone, the paper's method: its own motion, chained, before the refinement.
@@ -182,6 +203,16 @@ class OdometryEstimate:
     @property
     def tracking_lost(self) -> bool:
         return self.lost_reason is not None
+
+
+def fixed_step_covariance(config: OdometerConfig, stereo_residual: float | None) -> np.ndarray:
+    """Return the fallback step covariance: fixed deviations, inflated by the stereo residual."""
+    factor = 1.0
+    if stereo_residual is not None:
+        factor = max(1.0, stereo_residual / config.stereo_residual_reference)
+    translation = (config.step_translation_stddev * factor) ** 2
+    rotation = (config.step_rotation_stddev * factor) ** 2
+    return np.diag([translation] * 3 + [rotation] * 3)
 
 
 def _rigid_float64(transform: torch.Tensor) -> np.ndarray:
@@ -298,10 +329,17 @@ class Odometer:
         network_t_prev_cur = np.eye(4) if held else _rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
         depth_m = depth[0, 0].float().cpu().numpy()
-        step_covariance = np.zeros((6, 6)) if held else self._step_covariance(residual)
-        rotation = np.zeros((6, 6))
-        rotation[:3, :3] = rotation[3:, 3:] = self._pose[:3, :3]
-        self._pose_covariance = self._pose_covariance + rotation @ step_covariance @ rotation.T
+        if first:
+            step_covariance, covariance_source = np.zeros((6, 6)), "first"
+        elif lost_reason is not None:
+            step_covariance, covariance_source = LOST_VARIANCE * np.eye(6), "lost"
+        else:
+            step_covariance, covariance_source = self._step_covariance(
+                t_prev_cur, refinement, residual
+            )
+            self._pose_covariance = compose_covariance(
+                self._pose_covariance, self._pose, step_covariance, t_prev_cur
+            )
         self._pose = self._pose @ t_prev_cur
         dt_s = None if first else (stamp_ns - self._last_stamp_ns) * 1e-9
         if lost_reason is None:
@@ -314,11 +352,13 @@ class Odometer:
             dt_s=dt_s,
             depth=depth_m,
             intrinsics=k_net.double().cpu().numpy(),
+            input_crop=self._fit(left).crop,
             stereo_residual=residual,
             photometric_residual=None if refinement is None else refinement.residual,
             lost_reason=lost_reason,
             stereo_measured=measured,
             step_covariance=step_covariance,
+            covariance_source=covariance_source,
             pose_covariance=self._pose_covariance.copy(),
             hidden_reset=hidden_reset,
             network_t_prev_cur=network_t_prev_cur,
@@ -373,25 +413,36 @@ class Odometer:
         tensor = torch.from_numpy(np.ascontiguousarray(image)).to(self.device)
         return tensor.permute(2, 0, 1)[None].float().div_(255.0)
 
-    def _resize(self, image: np.ndarray, intrinsics: np.ndarray):
-        """Resize to the network size and scale ``K`` to match: the only place either happens."""
+    def _fit(self, image: np.ndarray) -> InputFit:
+        """How this input size reaches the network (``input_fit``); the same for every frame."""
         height, width = image.shape[:2]
-        size = (self.network_width, self.network_height)
-        shrinking = self.network_width < width and self.network_height < height
-        resized = cv2.resize(
-            image, size, interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR
-        )
-        k = torch.as_tensor(np.asarray(intrinsics, dtype=np.float32), device=self.device)
-        k_net = scale_intrinsics(k, self.network_width / width, self.network_height / height)
-        return resized, k_net
+        network_size = (self.network_width, self.network_height)
+        return InputFit.choose((width, height), network_size, self.config.input_fit)
 
-    def _step_covariance(self, residual: float | None) -> np.ndarray:
+    def _resize(self, image: np.ndarray, intrinsics: np.ndarray):
+        """Fit to the network size and move ``K`` to match: the only place either happens."""
+        fit = self._fit(image)
+        k_net = torch.as_tensor(fit.intrinsics(intrinsics), dtype=torch.float32)
+        return fit.image(image), k_net.to(self.device)
+
+    def _step_covariance(
+        self,
+        t_prev_cur: np.ndarray,
+        refinement: RefinementResult | None,
+        residual: float | None,
+    ) -> tuple[np.ndarray, str]:
+        """Return the alignment's covariance of a kept refinement, else the fixed fallback."""
         cfg = self.config
-        factor = 1.0 if residual is None else max(1.0, residual / cfg.stereo_residual_reference)
-        variances = [(cfg.step_translation_stddev * factor) ** 2] * 3 + [
-            (cfg.step_rotation_stddev * factor) ** 2
-        ] * 3
-        return np.diag(variances)
+        if refinement is not None and refinement.kept and refinement.normal_matrix is not None:
+            covariance = alignment_covariance(
+                refinement.normal_matrix.cpu().numpy(),
+                refinement.residual_variance,
+                t_prev_cur,
+                cfg.covariance_scale,
+                cfg.covariance_scale_stddev,
+            )
+            return covariance, "alignment"
+        return fixed_step_covariance(cfg, residual), "fixed"
 
     def _check_inputs(self, left, right, intrinsics, stamp_ns, baseline) -> None:
         for name, image in (("left", left), ("right", right)):
