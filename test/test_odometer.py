@@ -40,10 +40,9 @@ def _run(odometer, frames=FRAMES, start=0):
     ]
 
 
-def _network_input(odometer, image, intrinsics=INTRINSICS):
-    """Return the network-size tensor the odometer feeds, through its own (only) resize."""
-    resized, _ = odometer._resize(image, intrinsics)
-    return odometer._to_tensor(resized)
+def _network_input(odometer, image):
+    """Return the network-size tensor the odometer feeds, through its own (only) fit."""
+    return odometer._to_tensor(odometer._fit(image).image(image))
 
 
 def test_first_frame_is_the_origin_and_poses_chain():
@@ -101,8 +100,8 @@ def test_window_reset_keeps_the_motion_across_the_boundary(drive):
     for k in (3, 6, 9):
         # the reference: zero memory, but I_{k-1} as the previous frame
         state = model.initial_state(1)
-        state.previous_image = _network_input(odometer, drive[k - 1].left, drive[k - 1].intrinsics)
-        current = _network_input(odometer, drive[k].left, drive[k].intrinsics)
+        state.previous_image = _network_input(odometer, drive[k - 1].left)
+        current = _network_input(odometer, drive[k].left)
         with torch.inference_mode():
             out, _ = model.step(current, state, k_net, baseline)
         np.testing.assert_allclose(

@@ -295,8 +295,10 @@ class Odometer:
         the pose and leaves the odometer as it was (see the module doc).
         """
         self._check_inputs(left, right, intrinsics, stamp_ns, baseline)
-        left_small, k_net = self._resize(left, intrinsics)
-        right_small = None if right is None else self._resize(right, intrinsics)[0]
+        fit = self._fit(left)  # the only place images and K are brought to the network size
+        k_net = torch.as_tensor(fit.intrinsics(intrinsics), dtype=torch.float32).to(self.device)
+        left_small = fit.image(left)
+        right_small = None if right is None else fit.image(right)
         left_t = self._to_tensor(left_small)
         right_t = None if right_small is None else self._to_tensor(right_small)
         base = self.config.default_baseline if baseline is None else float(baseline)
@@ -352,7 +354,7 @@ class Odometer:
             dt_s=dt_s,
             depth=depth_m,
             intrinsics=k_net.double().cpu().numpy(),
-            input_crop=self._fit(left).crop,
+            input_crop=fit.crop,
             stereo_residual=residual,
             photometric_residual=None if refinement is None else refinement.residual,
             lost_reason=lost_reason,
@@ -418,12 +420,6 @@ class Odometer:
         height, width = image.shape[:2]
         network_size = (self.network_width, self.network_height)
         return InputFit.choose((width, height), network_size, self.config.input_fit)
-
-    def _resize(self, image: np.ndarray, intrinsics: np.ndarray):
-        """Fit to the network size and move ``K`` to match: the only place either happens."""
-        fit = self._fit(image)
-        k_net = torch.as_tensor(fit.intrinsics(intrinsics), dtype=torch.float32)
-        return fit.image(image), k_net.to(self.device)
 
     def _step_covariance(
         self,
