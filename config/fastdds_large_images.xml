@@ -1,11 +1,11 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS (the default ROS 2 Jazzy middleware) profile for camera images above 512 KiB,
-  such as KITTI's colour pair at its full 1241x376 (1.4 MB an image). Fast DDS's default
-  shared-memory segment is 512 KiB: a larger image falls back to UDP fragments, and with
-  best-effort QoS most of them are lost (bench/image_transport.py: 9 of 30 arrived on the
-  2-core development machine; 30 of 30 with this profile). A 32 MiB segment carries them
-  through shared memory whole. Give it to every process on the machine, the camera
+  Fast DDS (the default ROS 2 Jazzy middleware) profile for stereo pairs above 512 KiB,
+  such as KITTI's at its full 1241x376 (1.4 MB an image in colour, 0.47 MB in gray). Fast
+  DDS's default shared-memory segment is 512 KiB: a larger pair falls back to UDP
+  fragments, and with best-effort QoS most of them are lost (bench/node_latency.py: 40 of
+  100 colour and 44 of 100 gray pairs reached vo_node on the 2-core development machine;
+  93 and 99 with this profile). A 32 MiB segment carries them through shared memory whole. Give it to every process on the machine, the camera
   driver or bag player and vo_node alike:
 
     export FASTRTPS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix sganvo_ros)/share/sganvo_ros/config/fastdds_large_images.xml

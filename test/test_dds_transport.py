@@ -7,17 +7,19 @@ from sganvo_ros.ros.dds_transport import SHM_SEGMENT_BYTES, large_image_advice
 FULL_SIZE_RGB = 1241 * 376 * 3
 
 
-def test_a_full_size_colour_image_over_default_fast_dds_gets_the_profile_advice():
+def test_a_full_size_pair_over_default_fast_dds_gets_the_profile_advice():
     advice = large_image_advice(FULL_SIZE_RGB, "best_effort", {})
     assert "fastdds_large_images.xml" in advice and "qos_reliability: reliable" in advice
     assert "1.4 MB" in advice and "\n" not in advice
+    # gray too: two 0.47 MB images do not fit the segment together (44 of 100 pairs came)
+    assert large_image_advice(1241 * 376, "best_effort", {}) is not None
 
 
 @pytest.mark.parametrize(
     ("image_bytes", "reliability", "environ"),
     [
-        (SHM_SEGMENT_BYTES, "best_effort", {}),  # fits shared memory
-        (1241 * 376, "best_effort", {}),  # full-size mono8
+        (SHM_SEGMENT_BYTES // 2, "best_effort", {}),  # a pair fits shared memory
+        (416 * 128 * 3, "best_effort", {}),  # the network's own size, colour
         (FULL_SIZE_RGB, "reliable", {}),  # retransmitted
         (FULL_SIZE_RGB, "best_effort", {"FASTRTPS_DEFAULT_PROFILES_FILE": "/x.xml"}),
         (FULL_SIZE_RGB, "best_effort", {"FASTDDS_DEFAULT_PROFILES_FILE": "/x.xml"}),
