@@ -47,6 +47,7 @@ from sganvo_ros.data.drive_list import find_drive, read_drive_list, render_drive
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.evaluate.consistency import CovarianceConsistency, motion_error
 from sganvo_ros.evaluate.table import format_table
+from sganvo_ros.vo.covariance import calibrated_covariance
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig, fixed_step_covariance
 
 LOG = logging.getLogger("covariance_consistency")
@@ -105,10 +106,7 @@ def calibrated(frame: Frame, kappa: float, scale_stddev: float) -> np.ndarray:
     """Return the covariance the odometer reports for this frame with these factors."""
     if not frame.from_alignment:
         return frame.fixed
-    covariance = kappa * frame.raw
-    translation = frame.estimate[:3, 3]
-    covariance[:3, :3] += scale_stddev**2 * np.outer(translation, translation)
-    return covariance
+    return calibrated_covariance(frame.raw, frame.estimate[:3, 3], kappa, scale_stddev)
 
 
 def fit_factors(frames: list[Frame]) -> tuple[float, float]:

@@ -99,13 +99,12 @@ def delivered(image, reliability: str, profile: bool, args) -> int:
         [sys.executable, __file__, "--role", "subscribe", "--seconds", str(seconds), *common],
         env=env, stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
-    name, width, height, encoding, channels = image
-    publisher = subprocess.run(
+    _, width, height, encoding, channels = image
+    subprocess.run(
         [sys.executable, __file__, "--role", "publish", "--image", f"{width},{height},"
          f"{encoding},{channels}", *common],
         env=env, timeout=seconds + 30, check=True,
     )  # fmt: skip
-    del publisher
     out, _ = subscriber.communicate(timeout=seconds + 30)
     return int(out.strip().splitlines()[-1])
 

@@ -54,9 +54,21 @@ def alignment_covariance(
     translation = np.asarray(t_prev_cur, dtype=np.float64)[:3, 3]
     perturbation = residual_variance * np.linalg.inv(np.asarray(normal_matrix, np.float64))
     to_error = _blocks(np.eye(3), -skew(translation), np.eye(3))
-    covariance = scale * (to_error @ perturbation @ to_error.T)
+    raw = to_error @ perturbation @ to_error.T
+    return calibrated_covariance(0.5 * (raw + raw.T), translation, scale, scale_stddev)
+
+
+def calibrated_covariance(
+    raw: np.ndarray, translation: np.ndarray, scale: float, scale_stddev: float
+) -> np.ndarray:
+    """``scale`` times a step's raw ``sigma^2 H^-1`` plus its length uncertainty along it.
+
+    The two factors a calibration fits (``bench/covariance_consistency.py``), applied to the
+    covariance of :func:`alignment_covariance` with ``scale`` 1 and ``scale_stddev`` 0.
+    """
+    covariance = scale * np.asarray(raw, dtype=np.float64)
     covariance[:3, :3] += scale_stddev**2 * np.outer(translation, translation)
-    return 0.5 * (covariance + covariance.T)
+    return covariance
 
 
 def compose_covariance(
