@@ -20,7 +20,12 @@ excluded), on one thread (torch and OpenCV), measured in that child during this 
 Metrics come from ``sganvo_ros.evaluate`` with no alignment: both methods are stereo, so
 their scale is metric.
 
+``--variant KEY=VALUE[,...]`` (repeatable) adds a row of the odometer with those
+``OdometerConfig`` settings changed, such as ``align_width=1241`` (a trade-off of accuracy
+against speed, measured in the same run).
+
     .venv/bin/python bench/compare.py [--frames N] [--drives NAME ...] [--kitti ROOT:SEQ]
+        [--variant KEY=VALUE[,...]]
 """
 
 from __future__ import annotations
@@ -115,10 +120,34 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def parse_variant(text: str) -> dict:
+    """``KEY=VALUE[,KEY=VALUE...]`` of ``OdometerConfig`` fields -> their values (argparse type).
+
+    Values are read as YAML scalars (``align_width=832``, ``refine_finest_level=0``,
+    ``stereo_matcher=semi-global``); an unknown field or a bad value is a one-line error.
+    """
+    import yaml
+
+    from sganvo_ros.vo.odometer import OdometerConfig
+
+    settings = {}
+    for item in text.split(","):
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise argparse.ArgumentTypeError(f"{item!r} is not KEY=VALUE")
+        settings[key.strip()] = yaml.safe_load(value)
+    try:
+        OdometerConfig.from_dict(settings)
+    except (TypeError, ValueError) as error:
+        raise argparse.ArgumentTypeError(f"{text!r}: {error}") from None
+    return settings
+
+
 def run_method(method: str, sequence: Sequence, checkpoint: str | None, out: Path) -> dict:
     """Run one method over one sequence in this process; write its trajectory, return figures.
 
-    ``method`` is ``sganvo`` (the node's odometer), ``network`` (the network alone) or
+    ``method`` is ``sganvo`` (the node's odometer), ``sganvo:KEY=VALUE,...`` (the odometer
+    with those settings changed, :func:`parse_variant`), ``network`` (the network alone) or
     ``peer``; depth is scored on the frames whose ground truth exists, else it is None.
     """
     kitti = KittiSequence(sequence.root, sequence.sequence)
@@ -141,10 +170,12 @@ def run_method(method: str, sequence: Sequence, checkpoint: str | None, out: Pat
 
         from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
-        config = OdometerConfig(refine_iterations=0, stereo_depth=False)
-        odometer = Odometer.from_checkpoint(
-            checkpoint, config=config if method == "network" else None
-        )
+        if method == "network":
+            config = OdometerConfig(refine_iterations=0, stereo_depth=False)
+        else:
+            _, _, variant = method.partition(":")
+            config = OdometerConfig.from_dict(parse_variant(variant)) if variant else None
+        odometer = Odometer.from_checkpoint(checkpoint, config=config)
         with torch.inference_mode():
             for position, frame in enumerate(tqdm(frames, desc=method, unit="frame")):
                 start = time.perf_counter()
@@ -241,6 +272,10 @@ def _methods(args: argparse.Namespace) -> list[tuple[str, str, str | None]]:
         ("SGANVO lite (shipped)", "sganvo", str(args.checkpoint)),
         ("SGANVO lite, network alone", "network", str(args.checkpoint)),
     ]
+    for position, variant in enumerate(args.variant or [], start=1):
+        text = ",".join(f"{key}={value}" for key, value in variant.items())
+        row = (f"SGANVO lite, {text}", f"sganvo:{text}", str(args.checkpoint))
+        methods.insert(position, row)
     if args.paper_checkpoint.is_file():
         methods.append(("SGANVO paper", "sganvo", str(args.paper_checkpoint)))
         methods.append(("SGANVO paper, network alone", "network", str(args.paper_checkpoint)))
@@ -300,6 +335,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="ROOT:SEQ",
         help="a KITTI odometry sequence to compare on instead of the synthetic drives",
     )
+    parser.add_argument(
+        "--variant",
+        type=parse_variant,
+        action="append",
+        metavar="KEY=VALUE[,...]",
+        help="also run the odometer with these OdometerConfig settings (a trade-off row)",
+    )
     parser.add_argument("--work", type=Path, default=Path("/tmp/sganvo_compare"))
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     parser.add_argument("--worker", nargs=5, metavar=("METHOD", "ROOT", "SEQ", "CKPT", "OUT"))
@@ -321,7 +363,8 @@ def main(argv: list[str] | None = None) -> int:
     for index, sequence in enumerate(sequences):
         for label, method, checkpoint in _methods(args):
             stem = Path(checkpoint or "peer").stem
-            name = f"{index}_{sequence.root.name}_{sequence.sequence}_{method}_{stem}.txt"
+            tag = method.replace(":", "_").replace(",", "_").replace("=", "-")
+            name = f"{index}_{sequence.root.name}_{sequence.sequence}_{tag}_{stem}.txt"
             trajectory = args.work / name
             LOG.info("%s on %s", label, sequence.name)
             child = subprocess.run(

@@ -56,7 +56,9 @@ def measure(preset: str, steps: int, warmup: int, threads: int | None) -> dict:
     with torch.no_grad():
         for index in range(warmup + steps):
             start = time.perf_counter()
-            _, state = model.step(frames[index % len(frames)], state, intrinsics, baseline)
+            _, state = model.step(
+                frames[index % len(frames)], state, intrinsics, baseline, finest_only=True
+            )
             if index >= warmup:
                 times.append(time.perf_counter() - start)
     times.sort()

@@ -40,22 +40,37 @@ from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TRAJECTORY = ROOT.parent / "shared" / "data" / "kitti_odometry_gt_poses" / "10.txt"
+_BEFORE = {"try_last_motion": False, "refine_on_measured": False}  # the means added one by one
 STAGES = {
     "network alone (the paper)": OdometerConfig(refine_iterations=0, stereo_depth=False),
-    "+ motion refinement, 8 steps/level": OdometerConfig(refine_iterations=8, stereo_depth=False),
-    "+ motion refinement, 20 steps/level": OdometerConfig(stereo_depth=False),
-    "+ stereo depth fusion (the node's default, semi-global matching)": OdometerConfig(),
-    "+ stereo depth fusion, block matching": OdometerConfig(stereo_matcher="block"),
+    "+ motion refinement, 8 steps/level": OdometerConfig(
+        refine_iterations=8, stereo_depth=False, **_BEFORE
+    ),
+    "+ motion refinement, 20 steps/level": OdometerConfig(stereo_depth=False, **_BEFORE),
+    "+ the last motion as a second start": OdometerConfig(
+        stereo_depth=False, refine_on_measured=False
+    ),
+    "+ stereo depth fusion, semi-global matching (the default before)": OdometerConfig(
+        stereo_matcher="semi-global", **_BEFORE
+    ),
+    "+ stereo depth fusion, block matching": OdometerConfig(**_BEFORE),
+    "+ block matching, the last motion as a second start": OdometerConfig(
+        refine_on_measured=False
+    ),
+    "+ aligned under the measured pixels alone (the node's default)": OdometerConfig(),
+    "the node's default, last refinement level at full size": OdometerConfig(
+        refine_finest_level=0
+    ),
 }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads")
     parser.add_argument("--trajectory", type=Path, default=DEFAULT_TRAJECTORY)
     parser.add_argument("--checkpoint", type=Path, default=None)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
@@ -80,8 +95,8 @@ def main() -> None:
             )
             seconds.append(time.perf_counter() - start)
             poses.append(estimate.t_odom_cam)
-            truth = cropped(depth, estimate.input_crop)
-            scored = evaluate_depth_map(truth, estimate.depth, depth_scores.config)
+            seen = cropped(depth, estimate.input_crop)
+            scored = evaluate_depth_map(seen, estimate.depth, depth_scores.config)
             if scored is not None:
                 depth_scores.images.append(scored)
         numbers = np.array([f.index for f in frames])

@@ -58,8 +58,19 @@
     refine_finest_level: 1    # [live, 0..refine_levels - 1] last level aligned: 1 = half size
                               # (10 frames/s on 2 CPU cores), 0 = full size (about 60 ms more a
                               # frame there, a little better)
-    stereo_matcher: semi-global  # [live] semi-global or block (faster, a better motion on the
-                              # synthetic drives, a worse depth: docs/odometer_speed.md)
+    stereo_matcher: auto      # [live] auto, block or semi-global. auto: block matching on a
+                              # wide pair (fx * baseline >= 60 px m at the network size, as
+                              # KITTI's 130), where it gives the better motion; semi-global on
+                              # a narrow one (a ZED's 30), where it wins on motion and depth
+                              # (docs/odometer_accuracy.md)
+    try_last_motion: true     # [live] the refinement may start from the last frame's motion
+                              # where it explains the images better than the network's
+    refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under
+                              # the network's fill between them
+    align_width: 0            # [0..] stereo matching and the motion alignment at this width:
+                              # 0 = the network's input (416); wider = the same crop of the
+                              # camera image at up to this width (more accurate on big images
+                              # and narrow pairs, and slower: README, Comparison)
     input_fit: crop           # an image whose shape differs from the network's (416x128): crop
                               # (the centred band of the network's aspect, then a resize; square
                               # pixels stay square) or stretch (a plain resize)
@@ -77,8 +88,8 @@
     # twist's in base_frame (REP-105). A frame without a kept refinement falls back to the
     # fixed deviations below, multiplied by max(1, stereo residual / stereo_residual_reference)
     # (the mean |I_left - I_right warped|, intensities in [0, 1]).
-    covariance_scale: 24.0          # [1e-6, 1e6]
-    covariance_scale_stddev: 0.02   # [0, 10]
+    covariance_scale: 7.5           # [1e-6, 1e6]
+    covariance_scale_stddev: 0.023  # [0, 10]
     step_translation_stddev: 0.05   # [1e-6, 100] m per frame, fallback
     step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame, fallback
     stereo_residual_reference: 0.1  # [1e-6, 1]

@@ -1,5 +1,6 @@
 """``bench/compare.py`` scores any KITTI folder: no ``depth_2/``, no poses, gray images."""
 
+import argparse
 import shutil
 import sys
 from pathlib import Path
@@ -65,3 +66,24 @@ def test_colour_folder_with_depth_scores_it(tmp_path, checkpoint):
 def test_kitti_option_refuses_a_missing_sequence(text):
     with pytest.raises(compare.argparse.ArgumentTypeError):
         compare.parse_kitti(text)
+
+
+def test_a_variant_row_runs_the_odometer_with_its_settings(tmp_path, checkpoint):
+    synthesize(tmp_path / "kitti", "00", FRAMES, SIZE, seed=3)
+    sequence = compare.parse_kitti(f"{tmp_path / 'kitti'}:00")
+    assert compare.parse_variant("align_width=832,stereo_matcher=block") == {
+        "align_width": 832,
+        "stereo_matcher": "block",
+    }
+    row = _row(sequence, "sganvo:refine_iterations=0,stereo_depth=false", checkpoint, tmp_path)
+    plain = _row(sequence, "network", checkpoint, tmp_path)
+    assert row["odometry"]["ate_m"] == pytest.approx(plain["odometry"]["ate_m"])
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [("align_width", "is not KEY=VALUE"), ("bogus=1", "bogus"), ("align_width=-3", "align_width")],
+)
+def test_a_bad_variant_is_one_clear_error(text, words):
+    with pytest.raises(argparse.ArgumentTypeError, match=words):
+        compare.parse_variant(text)

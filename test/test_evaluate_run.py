@@ -169,3 +169,27 @@ def test_a_run_in_which_every_frame_failed_is_an_error_not_a_score(
     err = [line for line in captured.err.splitlines() if "error:" in line]  # not tqdm's
     assert len(err) == 1 and f"{root}: the odometer failed on all {FRAMES} frames" in err[0]
     assert not out.exists()
+
+
+def test_the_alignment_options_reach_the_odometer(inputs, tmp_path, monkeypatch):
+    checkpoint, root, _ = inputs
+    seen = []
+    step = Odometer.step
+
+    def recording(self, *args, **kwargs):
+        seen.append(self.config)
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(Odometer, "step", recording)
+    args = ["run", "--checkpoint", str(checkpoint), "--bag", str(root), "--sequence", "00"]
+    options = ["--align-width", "144", "--refine-finest-level", "0"]
+    assert main(args + options + ["--out", str(tmp_path / "out")]) == 0
+    assert seen[0].align_width == 144 and seen[0].refine_finest_level == 0
+
+
+def test_a_refinement_level_beyond_the_pyramid_is_one_error_line(inputs, tmp_path, capsys):
+    checkpoint, root, _ = inputs
+    args = ["run", "--checkpoint", str(checkpoint), "--bag", str(root), "--sequence", "00"]
+    assert main(args + ["--refine-finest-level", "7", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ")

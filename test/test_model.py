@@ -74,6 +74,29 @@ def test_first_frame_is_its_own_previous_frame() -> None:
     assert not torch.equal(outputs[1].pose_vec, torch.zeros(1, 6))
 
 
+def test_finest_only_changes_nothing_inference_reads() -> None:
+    torch.manual_seed(0)
+    model = SGANVO(tiny_config()).eval()
+    left, _ = random_window(1, 2)
+    states = [model.initial_state(1), model.initial_state(1)]
+    with torch.no_grad():
+        for t in range(2):
+            full, states[0] = model.step(
+                left[:, t], states[0], intrinsics(), torch.tensor([BASELINE])
+            )
+            finest, states[1] = model.step(
+                left[:, t], states[1], intrinsics(), torch.tensor([BASELINE]), finest_only=True
+            )
+    assert len(finest.disparities) == 1
+    assert torch.equal(finest.disparities[0], full.disparities[0])
+    assert torch.equal(finest.depth, full.depth)
+    assert torch.equal(finest.pose_vec, full.pose_vec)
+    for (h_full, c_full), (h_finest, c_finest) in zip(
+        states[0].hidden, states[1].hidden, strict=True
+    ):
+        assert torch.equal(h_full, h_finest) and torch.equal(c_full, c_finest)
+
+
 def test_depth_is_metric_disparity_inverse() -> None:
     torch.manual_seed(0)
     model = SGANVO(tiny_config())

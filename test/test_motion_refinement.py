@@ -132,3 +132,48 @@ def test_a_moving_camera_is_never_taken_for_a_still_one(pairs):
     for previous, current, depth, k, truth in pairs:
         result = refine_motion(previous, current, depth, truth, k, RefinementConfig())
         assert _error(result.motion, truth)[0] < 0.05
+
+
+def test_a_better_alternative_start_wins_over_a_network_that_turns_the_wrong_way(pairs):
+    """A sharp corner: the network turns 6 degrees the wrong way; the last motion is close."""
+    for previous, current, depth, k, truth in pairs:
+        wrong_turn = pose_vec_to_mat(torch.tensor([0.0, 0.0, 0.0, 0.0, 0.1, 0.0])) @ truth
+        last_motion = pose_vec_to_mat(torch.tensor([0.02, 0.0, 0.05, 0.0, -0.01, 0.0])) @ truth
+        cfg = RefinementConfig()
+        alone = refine_motion(previous, current, depth, wrong_turn, k, cfg)
+        helped = refine_motion(previous, current, depth, wrong_turn, k, cfg, [last_motion])
+        helped_t, helped_r = _error(helped.motion, truth)
+        assert helped.kept and helped_t < 0.05 and helped_r < 2e-3
+        assert _error(alone.motion, truth)[0] > 10 * helped_t  # lost: it falls back to still
+
+
+def test_a_worse_alternative_start_changes_nothing(pairs):
+    previous, current, depth, k, truth = pairs[0]
+    far = pose_vec_to_mat(torch.tensor([0.0, 0.0, 2.0, 0.0, 0.2, 0.0])) @ truth
+    cfg = RefinementConfig()
+    plain = refine_motion(previous, current, depth, truth, k, cfg)
+    offered = refine_motion(previous, current, depth, truth, k, cfg, [far])
+    assert torch.equal(plain.motion, offered.motion) and plain.end_cost == offered.end_cost
+
+
+def test_left_out_pixels_stay_out_at_every_level_without_pulling_their_neighbours():
+    depth = torch.full((1, 1, 8, 8), 4.0)
+    depth[..., :2, :2] = 2.0
+    depth[..., 0, 0] = math.inf
+    levels = motion_refinement._depth_pyramid(depth, 3)
+    assert levels[1][0, 0, 0, 0] == 2.0  # the mean of the three finite depths below it
+    assert levels[2][0, 0, 0, 0] == pytest.approx((3 * 2.0 + 12 * 4.0) / 15)
+    everything_out = motion_refinement._depth_pyramid(torch.full((1, 1, 4, 4), math.inf), 2)
+    assert torch.isinf(everything_out[1]).all()
+
+
+def test_recovers_the_motion_under_a_sparse_depth(pairs):
+    """Only a third of the pixels carry a depth, as block matching measures."""
+    generator = torch.Generator().manual_seed(1)
+    for previous, current, depth, k, truth in pairs:
+        sparse = torch.where(torch.rand(depth.shape, generator=generator) < 0.33, depth, math.inf)
+        start = pose_vec_to_mat(torch.tensor([0.05, 0.0, 0.1, 0.0, 0.01, 0.0])) @ truth
+        result = refine_motion(previous, current, sparse, start, k, RefinementConfig())
+        assert math.isfinite(result.start_cost) and result.kept
+        end_t, end_r = _error(result.motion, truth)
+        assert end_t < 0.05 and end_r < 2e-3

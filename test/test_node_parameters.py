@@ -73,6 +73,9 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
     [
         ("stereo_depth", False, lambda node: node.odometer.stereo_fusion is None),
         ("refine_levels", 2, lambda node: node.odometer.refinement.levels == 2),
+        ("try_last_motion", False, lambda node: not node.odometer.config.try_last_motion),
+        ("refine_on_measured", False, lambda node: not node.odometer.config.refine_on_measured),
+        ("stereo_matcher", "block", lambda node: node.odometer.config.stereo_matcher == "block"),
         ("step_rotation_stddev", 0.01, lambda n: n.odometer.config.step_rotation_stddev == 0.01),
         ("depth_every", 3, lambda node: node.settings.depth_every == 3),
         ("warn_period", 0.5, lambda node: node._status.warn_period_s == 0.5),
@@ -95,6 +98,8 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "refine_finest_level",
         "stereo_depth",
         "stereo_matcher",
+        "try_last_motion",
+        "refine_on_measured",
         "path_max_length",
         "publish_depth",
         "depth_every",
@@ -109,7 +114,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "warn_period",
     }
     structural = {"checkpoint", "device", "torch_threads", "qos_reliability", "qos_depth"}
-    structural |= {"input_fit"}
+    structural |= {"input_fit", "align_width"}
     structural |= {"odom_frame", "base_frame", "camera_frame", "publish_tf", "publish_camera_tf"}
     structural |= {"base_to_camera_translation", "base_to_camera_rotation", "camera_tf_timeout"}
     structural |= {"reset_every", "trajectory_file", "status_period"}

@@ -124,7 +124,8 @@ def test_never_policy_keeps_the_memory():
     assert not any(e.hidden_reset for e in never)
     for k in (0, 1, 2):
         np.testing.assert_array_equal(windowed[k].t_prev_cur, never[k].t_prev_cur)
-    assert not np.array_equal(windowed[3].t_prev_cur, never[3].t_prev_cur)
+    # the memory is the network's: its own motion tells (the refinement may agree again)
+    assert not np.array_equal(windowed[3].network_t_prev_cur, never[3].network_t_prev_cur)
     every_two = _run(Odometer(tiny_model(), OdometerConfig(reset_every=2)))
     assert [e.hidden_reset for e in every_two][:5] == [False, False, True, False, True]
 
@@ -175,10 +176,23 @@ def test_stereo_depth_fusion_uses_the_right_image_only_when_on():
     assert np.all(np.isfinite(fused[-1].depth)) and np.all(fused[-1].depth > 0)
 
 
-def test_the_stereo_matcher_is_the_configured_one():
-    block = Odometer(tiny_model(), OdometerConfig(stereo_matcher="block"))
-    assert block.stereo_fusion.config.matcher == "block"
-    assert Odometer(tiny_model()).stereo_fusion.config.matcher == "semi-global"
+@pytest.mark.parametrize(
+    ("matcher", "baseline", "used"),
+    [
+        ("semi-global", BASELINE, "semi-global"),
+        ("block", BASELINE, "block"),
+        ("auto", 0.12, "semi-global"),  # a narrow pair: small disparities
+        ("auto", 20.0, "block"),  # a wide one
+    ],
+)
+def test_the_stereo_matcher_is_the_configured_one(matcher, baseline, used):
+    odometer = Odometer(tiny_model(), OdometerConfig(stereo_matcher=matcher))
+    left, right = FRAMES[0]
+    odometer.step(left, right, INTRINSICS, START_NS, baseline)
+    assert odometer.stereo_fusion.config.matcher == used  # the tiny rig: fx 80 px at 96x32
+
+
+def test_the_stereo_matcher_is_checked():
     with pytest.raises(ValueError, match="matcher must be one of"):
         OdometerConfig(stereo_matcher="census")
 
@@ -199,9 +213,10 @@ def test_stereo_depth_fusion_brings_the_depth_to_the_rendered_truth(tmp_path):
         depth = np.clip(depth[mask], 1e-3, 80)
         return float(np.mean(np.abs(depth - seen[mask]) / seen[mask]))
 
-    assert abs_rel(OdometerConfig(stereo_depth=True)) < 0.5 * abs_rel(
-        OdometerConfig(stereo_depth=False)
-    )
+    # the dense matcher: block matching measures a third of the pixels, and an untrained
+    # network's shape fills the rest (the motion aligns under the measured ones alone)
+    dense = OdometerConfig(stereo_depth=True, stereo_matcher="semi-global")
+    assert abs_rel(dense) < 0.5 * abs_rel(OdometerConfig(stereo_depth=False))
 
 
 def test_pose_covariance_composes_the_step_covariances_along_the_chain():
@@ -415,3 +430,70 @@ def test_a_diverged_refinement_is_lost(monkeypatch):
 def test_lost_limits_are_checked(name, value):
     with pytest.raises(ValueError, match=name):
         OdometerConfig(**{name: value})
+
+
+def _recording_refinement(monkeypatch):
+    """Record the depth and the guesses each refinement is given, and refine as before."""
+    from sganvo_ros.vo import odometer as odometer_module
+
+    refine = odometer_module.refine_motion
+    calls = []
+
+    def recording(previous, current, depth, start, k, config, guesses):
+        calls.append({"depth": depth.clone(), "start": start, "guesses": list(guesses)})
+        return refine(previous, current, depth, start, k, config, guesses)
+
+    monkeypatch.setattr(odometer_module, "refine_motion", recording)
+    return calls
+
+
+def test_the_refinement_also_starts_from_the_last_motion(monkeypatch):
+    calls = _recording_refinement(monkeypatch)
+    estimates = _run(Odometer(tiny_model()), FRAMES[:4])
+    assert calls[0]["guesses"] == []  # the second frame: no motion before it
+    for call, before in zip(calls[1:], estimates[1:], strict=False):
+        (guess,) = call["guesses"]
+        np.testing.assert_allclose(guess.double().numpy(), before.t_prev_cur, atol=1e-6)
+    calls.clear()
+    _run(Odometer(tiny_model(), OdometerConfig(try_last_motion=False)), FRAMES[:4])
+    assert all(call["guesses"] == [] for call in calls)
+
+
+def test_the_refinement_aligns_under_the_measured_pixels_alone(monkeypatch):
+    calls = _recording_refinement(monkeypatch)
+    estimates = _run(Odometer(tiny_model()), FRAMES[:3])
+    for call, estimate in zip(calls, estimates[1:], strict=True):
+        depth = call["depth"][0, 0].numpy()
+        left_out = ~np.isfinite(depth)
+        assert left_out.mean() == pytest.approx(1.0 - estimate.stereo_measured, abs=1e-6)
+        np.testing.assert_allclose(depth[~left_out], estimate.depth[~left_out], rtol=1e-6)
+        assert np.all(np.isfinite(estimate.depth))  # the returned depth is the fused one
+    calls.clear()
+    _run(Odometer(tiny_model(), OdometerConfig(refine_on_measured=False)), FRAMES[:3])
+    assert all(bool(torch.isfinite(call["depth"]).all()) for call in calls)
+
+
+def test_too_few_measured_pixels_align_under_the_fused_depth(monkeypatch):
+    from sganvo_ros.vo import odometer as odometer_module
+
+    calls = _recording_refinement(monkeypatch)
+    monkeypatch.setattr(odometer_module, "MIN_ALIGNMENT_MEASURED", 1.01)
+    _run(Odometer(tiny_model()), FRAMES[:3])
+    assert all(bool(torch.isfinite(call["depth"]).all()) for call in calls)
+
+
+def test_a_wider_alignment_matches_and_aligns_at_the_cameras_width(monkeypatch):
+    calls = _recording_refinement(monkeypatch)
+    wide = _run(Odometer(tiny_model(), OdometerConfig(align_width=144)), FRAMES[:3])
+    depth = calls[-1]["depth"]
+    assert tuple(depth.shape[-2:]) == (48, 144)  # the 144x48 crop of the 160x48 input
+    assert 0 < (~torch.isfinite(depth)).float().mean() < 1  # the unmeasured ones left out
+    for estimate in wide:
+        assert estimate.depth.shape == (TINY_CONFIG.height, TINY_CONFIG.width)
+        assert np.all(np.isfinite(estimate.depth)) and 0 < estimate.stereo_measured <= 1
+    assert np.all(np.isfinite(wide[-1].t_odom_cam))
+    calls.clear()
+    _run(Odometer(tiny_model(), OdometerConfig(align_width=144, stereo_depth=False)), FRAMES[:3])
+    assert all(bool(torch.isfinite(call["depth"]).all()) for call in calls)  # the network's
+    with pytest.raises(ValueError, match="align_width"):
+        OdometerConfig(align_width=-1)

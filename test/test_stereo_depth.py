@@ -51,26 +51,48 @@ def test_nothing_measured_leaves_the_network_unchanged():
     flat = np.full((HEIGHT, WIDTH, 3), 90, np.uint8)
     network = np.linspace(1.0, 9.0, HEIGHT * WIDTH, dtype=np.float32).reshape(HEIGHT, WIDTH)
     fused, measured = StereoDepthFusion(40).fuse(flat, flat, network)
-    assert measured == 0.0
+    assert measured.shape == (HEIGHT, WIDTH) and not measured.any()
     np.testing.assert_array_equal(fused, network)
 
 
-def test_fusion_brings_a_rendered_drive_close_to_the_true_depth(tmp_path):
-    """On a ``sganvo-synth`` frame, a flat prior fused with stereo lands near depth_2."""
-    synthesize(tmp_path, "00", 1, (416, 128), seed=3)
-    sequence = KittiSequence(tmp_path, "00")
+@pytest.fixture(scope="module")
+def rendered_frame(tmp_path_factory):
+    """Render a ``sganvo-synth`` frame: the frame, its true depth and ``fx * baseline``."""
+    root = tmp_path_factory.mktemp("drive")
+    synthesize(root, "00", 1, (416, 128), seed=3)
+    sequence = KittiSequence(root, "00")
     frame, truth = sequence.frame(0), sequence.depth(0)
-    fx_b = frame.intrinsics[0, 0] * frame.baseline
+    return frame, truth, frame.intrinsics[0, 0] * frame.baseline
+
+
+def _abs_rel(disparity, truth, fx_b, where=None):
+    mask = (truth > 1e-3) & (truth < 80) & (True if where is None else where)
+    depth = np.clip(fx_b / disparity[mask], 1e-3, 80)
+    return float(np.mean(np.abs(depth - truth[mask]) / truth[mask]))
+
+
+def test_semi_global_fusion_brings_a_rendered_drive_close_to_the_true_depth(rendered_frame):
+    """A flat prior fused with the dense matcher lands near depth_2 over the whole image."""
+    frame, truth, fx_b = rendered_frame
     prior = np.full(truth.shape, fx_b / 15.0, np.float32)  # "everything is 15 m away"
-    fused, _ = StereoDepthFusion(125).fuse(frame.left, frame.right, prior)
+    config = StereoDepthConfig(matcher="semi-global")
+    fused, _ = StereoDepthFusion(125, config).fuse(frame.left, frame.right, prior)
+    assert _abs_rel(prior, truth, fx_b) > 0.4
+    assert _abs_rel(fused, truth, fx_b) < 0.2
 
-    def abs_rel(disparity):
-        mask = (truth > 1e-3) & (truth < 80)
-        depth = np.clip(fx_b / disparity[mask], 1e-3, 80)
-        return float(np.mean(np.abs(depth - truth[mask]) / truth[mask]))
 
-    assert abs_rel(prior) > 0.4
-    assert abs_rel(fused) < 0.2
+def test_block_matching_measures_fewer_pixels_but_surer_ones(rendered_frame):
+    """What the motion refinement aligns under on KITTI's rig: the measured pixels alone."""
+    frame, truth, fx_b = rendered_frame
+    prior = np.full(truth.shape, fx_b / 15.0, np.float32)
+    config = StereoDepthConfig(matcher="block")
+    block, block_measured = StereoDepthFusion(125, config).fuse(frame.left, frame.right, prior)
+    config = StereoDepthConfig(matcher="semi-global")
+    dense, dense_measured = StereoDepthFusion(125, config).fuse(frame.left, frame.right, prior)
+    assert 0.2 < block_measured.mean() < dense_measured.mean()
+    block_error = _abs_rel(block, truth, fx_b, block_measured)
+    assert block_error < 0.1
+    assert block_error < _abs_rel(dense, truth, fx_b, dense_measured)
 
 
 @pytest.mark.parametrize(

@@ -184,6 +184,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "0 = the raw network",
     )
     parser.add_argument(
+        "--align-width",
+        type=int_in_range(0),
+        default=0,
+        help="stereo matching and the motion alignment at up to this width (0 = the network's "
+        "input; wider is more accurate on big images and slower)",
+    )
+    parser.add_argument(
+        "--refine-finest-level",
+        type=int_in_range(0),
+        help="the last refinement level aligned (default: the odometer's; 0 = full size)",
+    )
+    parser.add_argument(
         "--no-stereo-depth",
         action="store_true",
         help="the network's depth alone, without the odometer's stereo depth fusion",
@@ -205,14 +217,19 @@ def run(args: argparse.Namespace) -> int:
 
     name = args.bag.stem if args.sequence is None else f"{args.bag.name}_{args.sequence}"
     out = args.out or Path("runs") / f"eval_{name}"
-    refinement = (
-        {} if args.refine_iterations is None else {"refine_iterations": args.refine_iterations}
-    )
+    given = {
+        "refine_iterations": args.refine_iterations,
+        "refine_finest_level": args.refine_finest_level,
+    }
+    refinement = {key: value for key, value in given.items() if value is not None}
     odometer = Odometer.from_checkpoint(
         args.checkpoint,
         args.device,
         OdometerConfig(
-            reset_every=args.reset_every, stereo_depth=not args.no_stereo_depth, **refinement
+            reset_every=args.reset_every,
+            stereo_depth=not args.no_stereo_depth,
+            align_width=args.align_width,
+            **refinement,
         ),
     )
     with staged_output(out) as staging:

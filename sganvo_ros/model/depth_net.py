@@ -78,7 +78,15 @@ class DepthNet(nn.Module):
             SubPixelBranch(dec[k], config.subpixel_channels, logit) for k in range(len(dec))
         )
 
-    def forward(self, image: torch.Tensor, r0: torch.Tensor) -> list[torch.Tensor]:
+    def forward(
+        self, image: torch.Tensor, r0: torch.Tensor, finest_only: bool = False
+    ) -> list[torch.Tensor]:
+        """Disparities at every decoder level, finest first; ``finest_only`` for inference.
+
+        The coarser outputs exist for the multi-scale training losses; inference reads the
+        finest alone, and skipping the other branches leaves it unchanged (they only read
+        the decoder's features, never feed them).
+        """
         x = torch.cat([image, r0], dim=1)
         skips = []
         for down, same in self.encoder:
@@ -92,6 +100,8 @@ class DepthNet(nn.Module):
                 x = self.upconvs[k](F.interpolate(x, size=skips[k].shape[-2:], mode="nearest"))
             x = F.elu(x)
             x = F.elu(self.iconvs[k](torch.cat([x, skips[k]], dim=1)))
+            if finest_only and k > 0:
+                continue
             logits = self.branches[k](x)
             span = self.max_disparity - self.min_disparity
             disparities.append(self.min_disparity + span * torch.sigmoid(logits))

@@ -117,8 +117,13 @@ class SGANVO(nn.Module):
         intrinsics: torch.Tensor,
         baseline: torch.Tensor,
         right: torch.Tensor | None = None,
+        finest_only: bool = False,
     ) -> tuple[StepOutput, SGANVOState]:
-        """Run one time step on ``left`` (and ``right`` for the stereo losses)."""
+        """Run one time step on ``left`` (and ``right`` for the stereo losses).
+
+        ``finest_only``: ``disparities`` holds the finest scale alone, which is all inference
+        reads (the multi-scale losses need the others); nothing else changes.
+        """
         baseline = self._check_inputs(left, state, intrinsics, baseline, right)
         cfg = self.config
         batch, _, height, width = left.shape
@@ -141,8 +146,8 @@ class SGANVO(nn.Module):
         r0 = hidden[0][0]
         if cfg.r0_scale > 1:
             r0 = F.interpolate(r0, size=(height, width), mode="bilinear", align_corners=False)
-        disparities = self.depth_net(left, r0)
-        right_disparities = None if right is None else self.depth_net(right, r0)
+        disparities = self.depth_net(left, r0, finest_only)
+        right_disparities = None if right is None else self.depth_net(right, r0, finest_only)
         fx = intrinsics[:, 0, 0].reshape(batch, 1, 1, 1)
         depth = geometry.disparity_to_depth(
             disparities[0] * width, fx, baseline.reshape(batch, 1, 1, 1)

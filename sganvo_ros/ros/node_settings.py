@@ -30,7 +30,7 @@ from sganvo_ros.ros.conversion import (
 )
 from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import OdometerConfig
-from sganvo_ros.vo.stereo_depth import MATCHERS
+from sganvo_ros.vo.stereo_depth import AUTO_MATCHER, MATCHERS
 
 TOPIC_PARAMETERS = (
     "left_image_topic",
@@ -125,7 +125,23 @@ class NodeSettings:
         **_doc("correct the network's depth by stereo matching (beyond the paper)", live=True),
     )
     stereo_matcher: str = field(
-        default="semi-global", **_doc("stereo matcher: semi-global or block", live=True)
+        default=AUTO_MATCHER,
+        **_doc("stereo matcher: auto (by fx * baseline), block or semi-global", live=True),
+    )
+    try_last_motion: bool = field(
+        default=True,
+        **_doc("the refinement may start from the last frame's motion (sharp turns)", live=True),
+    )
+    refine_on_measured: bool = field(
+        default=True,
+        **_doc("align under the stereo-measured pixels alone, not the network's fill", live=True),
+    )
+    align_width: int = field(
+        default=0,
+        **_doc(
+            "stereo matching and alignment width: 0 = the network's, wider = the camera's crop",
+            (0, INT_MAX),
+        ),
     )
     input_fit: str = field(
         default="crop",
@@ -155,13 +171,13 @@ class NodeSettings:
         **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait", live=True),
     )
     covariance_scale: float = field(
-        default=24.0,
+        default=7.5,
         **_doc(
             "factor on sigma^2 H^-1, the refinement's step covariance", (1e-6, 1e6), live=True
         ),
     )
     covariance_scale_stddev: float = field(
-        default=0.02,
+        default=0.023,
         **_doc("relative std-dev of each step's length, added to it", (0.0, 10.0), live=True),
     )
     step_translation_stddev: float = field(
@@ -255,7 +271,10 @@ class NodeSettings:
                 self.qos_reliability in ("best_effort", "reliable"),
                 "best_effort or reliable",
             ),
-            "stereo_matcher": (self.stereo_matcher in MATCHERS, " or ".join(MATCHERS)),
+            "stereo_matcher": (
+                self.stereo_matcher in (AUTO_MATCHER, *MATCHERS),
+                " or ".join((AUTO_MATCHER, *MATCHERS)),
+            ),
             "input_fit": (self.input_fit in INPUT_FITS, " or ".join(INPUT_FITS)),
             "refine_finest_level": (
                 self.refine_finest_level < self.refine_levels,
@@ -321,6 +340,9 @@ class NodeSettings:
             refine_finest_level=self.refine_finest_level,
             stereo_depth=self.stereo_depth,
             stereo_matcher=self.stereo_matcher,
+            try_last_motion=self.try_last_motion,
+            refine_on_measured=self.refine_on_measured,
+            align_width=self.align_width,
             input_fit=self.input_fit,
             covariance_scale=self.covariance_scale,
             covariance_scale_stddev=self.covariance_scale_stddev,

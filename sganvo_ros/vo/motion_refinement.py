@@ -23,6 +23,7 @@ moving objects count less. The Jacobian is analytic, for a left perturbation
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -86,6 +87,21 @@ def _pyramid(image: torch.Tensor, levels: int) -> list[torch.Tensor]:
     return out
 
 
+def _depth_pyramid(depth: torch.Tensor, levels: int) -> list[torch.Tensor]:
+    """Each level's depth is the mean of the finite depths below it; inf where there are none.
+
+    So pixels the caller left out (``inf``) stay out at every level without pulling the
+    depths of their neighbours.
+    """
+    finite = torch.isfinite(depth)
+    total, count = torch.where(finite, depth, 0.0), finite.to(depth.dtype)
+    out = [depth]
+    for _ in range(levels - 1):
+        total, count = F.avg_pool2d(total, 2), F.avg_pool2d(count, 2)
+        out.append(torch.where(count > 0, total / count.clamp_min(1e-12), math.inf))
+    return out
+
+
 @dataclass(frozen=True)
 class RefinementResult:
     """The motion to use and what the alignment saw; costs are :func:`photometric_error`'s."""
@@ -112,8 +128,11 @@ def _photometric(
 ) -> tuple[float, float]:
     """``(mean Huber cost, mean absolute residual)`` over valid pixels; inf, inf when none."""
     pose = t_prev_cur[None].to(depth.dtype)
-    warped, valid = inverse_warp(_grey(previous), depth, pose, intrinsics[None])
-    valid = valid * (depth < config.max_depth_m).to(valid.dtype)
+    usable = depth < config.max_depth_m  # also false for the inf of unmeasured pixels
+    warped, valid = inverse_warp(
+        _grey(previous), torch.where(usable, depth, 1.0), pose, intrinsics[None]
+    )
+    valid = valid * usable.to(valid.dtype)
     count = float(valid.sum())
     if count == 0:
         return math.inf, math.inf  # nothing of the current frame lands in the previous one
@@ -156,23 +175,24 @@ def _gauss_newton_step(
 ) -> _Step | None:
     """One damped Gauss-Newton increment ``exp(delta)`` of ``t_prev_cur`` at one level.
 
-    ``points``: the current frame's back-projected pixels ``[3, h*w]`` (far ones removed by
-    a zero depth); ``source``: the previous grey image stacked with its x and y gradients.
-    Invalid pixels get a zero weight instead of being gathered out: the sums are the same,
-    and the step is a few dozen whole-image operations, which is what its time is spent on.
+    ``points``: the back-projected pixels of the current frame that have a depth ``[3, N]``
+    (gathered once a level, :func:`_level_points`), ``target``: their grey values ``[N]``;
+    ``source``: the previous grey image stacked with its x and y gradients. Pixels that leave
+    the image get a zero weight instead of being gathered out: the sums are the same, and
+    the step is a few dozen whole-array operations, which is what its time is spent on.
     """
     _, _, height, width = source.shape
     rotation = t_prev_cur[:3, :3].to(points.dtype)
     translation = t_prev_cur[:3, 3:].to(points.dtype)
     x, y, z = rotation @ points + translation
-    in_front = (z > _MIN_DEPTH) & (points[2] > 0)
+    in_front = z > _MIN_DEPTH
     inv_z = 1.0 / z.clamp_min(_MIN_DEPTH)
     xn, yn = x * inv_z, y * inv_z
     fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
     u, v = fx * xn + cx, fy * yn + cy
     grid = torch.stack([u * (2.0 / (width - 1)) - 1.0, v * (2.0 / (height - 1)) - 1.0], dim=-1)
     warped = F.grid_sample(
-        source, grid.view(1, height, width, 2), mode="bilinear", padding_mode="border",
+        source, grid.view(1, 1, -1, 2), mode="bilinear", padding_mode="border",
         align_corners=True,
     ).view(3, -1)  # fmt: skip
     inside = (u > -_BORDER_PX) & (u < width - 1 + _BORDER_PX)
@@ -189,7 +209,7 @@ def _gauss_newton_step(
     jacobian = torch.stack(
         [a * inv_z, b * inv_z, s * inv_z, yn * s - b, a - xn * s, b * xn - a * yn], dim=1
     ).double()
-    residual = (intensity - target.flatten()).double()
+    residual = (intensity - target).double()
     weight = torch.clamp(config.huber_delta / residual.abs().clamp_min(1e-12), max=1.0)
     weight = weight * valid
     weighted = jacobian * weight[:, None]
@@ -203,6 +223,40 @@ def _gauss_newton_step(
     return _Step(pose_vec_to_mat(delta), normal_matrix, variance)
 
 
+def _level_points(
+    depth: torch.Tensor, target: torch.Tensor, intrinsics: torch.Tensor, config: RefinementConfig
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Return the pixels that take part at one level: back-projected ``[3, N]``, grey ``[N]``.
+
+    Those without a depth below ``max_depth_m`` are left out once here, so that no
+    Gauss-Newton step spends time on them (a third of the pixels remain under block
+    matching's measurements).
+    """
+    usable = depth < config.max_depth_m
+    points = backproject(torch.where(usable, depth, 0.0), intrinsics[None])[0]
+    keep = usable.flatten()
+    return points[:, keep], target.flatten()[keep]
+
+
+def _best_start(
+    guesses: list[torch.Tensor],
+    source: torch.Tensor,
+    target: torch.Tensor,
+    depth: torch.Tensor,
+    intrinsics: torch.Tensor,
+    config: RefinementConfig,
+) -> torch.Tensor:
+    """Return the cheapest guess at the coarsest level (``source``: that level's stack)."""
+    if len(guesses) == 1:
+        return guesses[0]
+    scale = 0.5 ** (config.levels - 1)
+    k_level = scale_intrinsics(intrinsics, scale, scale)
+    costs = [
+        _photometric(source[:, :1], target, depth, guess, k_level, config)[0] for guess in guesses
+    ]
+    return guesses[min(range(len(guesses)), key=costs.__getitem__)]
+
+
 def refine_motion(
     previous: torch.Tensor,
     current: torch.Tensor,
@@ -210,13 +264,19 @@ def refine_motion(
     t_prev_cur: torch.Tensor,
     intrinsics: torch.Tensor,
     config: RefinementConfig,
+    alternatives: Sequence[torch.Tensor] = (),
 ) -> RefinementResult:
     """Refine ``t_prev_cur`` ``[4, 4]``: the motion to use, whether refined, and its costs.
 
     A kept refinement comes back as float64; with ``iterations = 0`` the start comes back
-    as it is, with its cost and residual.
+    as it is, with its cost and residual. ``alternatives``: other ``[4, 4]`` guesses (the
+    odometer passes the last frame's motion); the alignment starts from whichever of them
+    and ``t_prev_cur`` explains the coarsest level best, so a network that turns the wrong
+    way in a sharp corner is outvoted by a camera that keeps turning. The result is still
+    kept only when it explains the images better than ``t_prev_cur`` itself.
     ``previous``/``current``: ``[1, 3, H, W]`` in [0, 1]; ``depth``: ``[1, 1, H, W]`` metres
-    of the current frame; ``intrinsics``: ``[3, 3]`` at that size.
+    of the current frame, ``inf`` at pixels to leave out of the alignment; ``intrinsics``:
+    ``[3, 3]`` at that size.
     """
     # Grey once: the costs below take grey images as they are (the mean of one channel).
     previous_grey, current_grey = _grey(previous), _grey(current)
@@ -230,18 +290,17 @@ def refine_motion(
         gx, gy = _gradients(image)
         sources.append(torch.cat([image, gx, gy], dim=1))
     targets = _pyramid(current_grey, config.levels)
-    depths = _pyramid(depth, config.levels)
-    estimate = t_prev_cur.double()  # float64, so composing increments keeps R orthonormal
+    depths = _depth_pyramid(depth, config.levels)
+    estimate = _best_start(
+        [t_prev_cur, *alternatives], sources[-1], targets[-1], depths[-1], intrinsics, config
+    ).double()  # float64, so composing increments keeps R orthonormal
     last: _Step | None = None
     for level in reversed(range(config.finest_level, config.levels)):
         scale = 0.5**level
         k_level = scale_intrinsics(intrinsics, scale, scale)
-        near = torch.where(depths[level] < config.max_depth_m, depths[level], 0.0)
-        points = backproject(near, k_level[None])[0]
+        points, target = _level_points(depths[level], targets[level], k_level, config)
         for _ in range(config.iterations):
-            step = _gauss_newton_step(
-                sources[level], targets[level], points, estimate, k_level, config
-            )
+            step = _gauss_newton_step(sources[level], target, points, estimate, k_level, config)
             if step is None:
                 break
             last = step

@@ -16,8 +16,10 @@ alignment the precision.
 
 The right image, when given, is used twice. With ``stereo_depth`` (the default) the
 network's depth is corrected wherever the stereo pair measures disparity
-(:mod:`sganvo_ros.vo.stereo_depth`), and that fused depth is what the motion refinement aligns
-under and what the estimate returns. And a stereo photometric check: the disparity should
+(:mod:`sganvo_ros.vo.stereo_depth`): the estimate returns that fused depth, and the motion
+refinement aligns under the measured pixels of it (``refine_on_measured``), on the network's
+input or a wider view of the camera image (``align_width``,
+:mod:`sganvo_ros.vo.alignment_view`). And a stereo photometric check: the disparity should
 map the right image onto the left one; the mean absolute residual of that warp grows where
 depth, and with it the metric scale of the motion, is unreliable. It inflates the reported
 covariance of a step the refinement did not run on (:class:`OdometerConfig`). Without a
@@ -35,7 +37,7 @@ comes back by itself at the first frame that matches that image again (or after 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,12 +53,20 @@ from sganvo_ros.geometry import (
 )
 from sganvo_ros.model import SGANVO
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
+from sganvo_ros.vo.alignment_view import AlignmentView, alignment_fit, shrink_disparity
 from sganvo_ros.vo.covariance import alignment_covariance, compose_covariance
 from sganvo_ros.vo.motion_refinement import RefinementConfig, RefinementResult, refine_motion
 from sganvo_ros.vo.network_input import InputFit, check_input_fit
-from sganvo_ros.vo.stereo_depth import StereoDepthConfig, StereoDepthFusion
+from sganvo_ros.vo.stereo_depth import (
+    AUTO_MATCHER,
+    MATCHERS,
+    StereoDepthConfig,
+    StereoDepthFusion,
+    auto_matcher,
+)
 
 LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
+MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
 
 
 class OdometerInputError(ValueError):
@@ -92,7 +102,16 @@ class OdometerConfig:
     ``refine_iterations`` / ``refine_levels`` / ``refine_finest_level``: Gauss-Newton
     iterations per pyramid level, pyramid levels, and the last level aligned (1 = half size,
     which keeps a 2-core CPU at 10 frames/s; 0 = full size, a little more accurate) of the
-    photometric motion refinement; 0 iterations = the raw network.
+    photometric motion refinement; 0 iterations = the raw network. ``try_last_motion``: the
+    refinement may start from the last frame's motion instead of the network's, whichever
+    explains the images better (beyond the paper: a constant-velocity guess, as DSO makes).
+    ``refine_on_measured``: with stereo fusion, align under the pixels stereo measured alone
+    (as feature VO trusts only triangulated points), not under the network's fill between
+    them; a frame with less than ``MIN_ALIGNMENT_MEASURED`` of its pixels measured falls back
+    to the fused depth. The depth returned is the fused one either way. ``align_width``: 0 =
+    stereo matching and the alignment run on the network's input; wider = on the same crop
+    of the camera image at up to this width (:mod:`sganvo_ros.vo.alignment_view`: more
+    accurate on large images and narrow pairs, and slower).
 
     ``input_fit``: how an image of another shape reaches the network size, ``crop`` (the
     centred band of the network's aspect, then a resize: square pixels stay square) or
@@ -100,8 +119,9 @@ class OdometerConfig:
 
     ``stereo_depth``: fuse stereo matching into the network's depth when a right image is
     given (beyond the paper; false = the network's depth alone); ``stereo_matcher``: the
-    matcher, ``semi-global`` or ``block`` (faster and a better motion, a worse depth:
-    :mod:`sganvo_ros.vo.stereo_depth`).
+    matcher, ``block`` (faster, and the better motion on a wide pair), ``semi-global`` (a
+    denser depth; the better motion on a narrow pair) or ``auto`` (the default: by the rig,
+    :func:`~sganvo_ros.vo.stereo_depth.auto_matcher`); ``docs/odometer_accuracy.md``.
 
     Lost tracking (``inf`` turns a test off): ``lost_stereo_residual`` and
     ``lost_photometric_residual`` bound the mean absolute stereo and temporal residuals
@@ -114,26 +134,36 @@ class OdometerConfig:
     refine_iterations: int = 20
     refine_levels: int = 3
     refine_finest_level: int = 1
+    try_last_motion: bool = True
+    refine_on_measured: bool = True
+    align_width: int = 0
     stereo_depth: bool = True
-    stereo_matcher: str = "semi-global"
+    stereo_matcher: str = AUTO_MATCHER
     input_fit: str = "crop"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
-    covariance_scale: float = 24.0  # fitted by bench/covariance_consistency.py
-    covariance_scale_stddev: float = 0.02
+    covariance_scale: float = 7.5  # fitted by bench/covariance_consistency.py
+    covariance_scale_stddev: float = 0.023
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.stereo_depth, bool):
-            raise ValueError(f"stereo_depth must be true or false, got {self.stereo_depth!r}")
+        for name in ("stereo_depth", "try_last_motion", "refine_on_measured"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.reset_every < -1:
             raise ValueError(f"reset_every must be -1, 0 or positive, got {self.reset_every}")
         self.refinement()  # validates the refinement fields
-        self.stereo()  # validates the matcher
+        if not isinstance(self.align_width, int) or self.align_width < 0:
+            raise ValueError(f"align_width must be 0 or a width in px, got {self.align_width!r}")
+        if self.stereo_matcher not in (AUTO_MATCHER, *MATCHERS):
+            raise ValueError(
+                f"stereo matcher must be one of {(AUTO_MATCHER, *MATCHERS)}, "
+                f"got {self.stereo_matcher!r}"
+            )
         check_input_fit(self.input_fit)
         positive = {
             "default_baseline": self.default_baseline,
@@ -162,8 +192,12 @@ class OdometerConfig:
             finest_level=self.refine_finest_level,
         )
 
-    def stereo(self) -> StereoDepthConfig:
-        return StereoDepthConfig(matcher=self.stereo_matcher)
+    def stereo(self, fx_baseline_px: float) -> StereoDepthConfig:
+        """Return the matcher's settings for a rig of this ``fx * baseline`` (network px, m)."""
+        matcher = self.stereo_matcher
+        if matcher == AUTO_MATCHER:
+            matcher = auto_matcher(fx_baseline_px)
+        return StereoDepthConfig(matcher=matcher)
 
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)
@@ -249,11 +283,7 @@ class Odometer:
         window = int(self.model.config.window)
         self.reset_every = window if config.reset_every == -1 else config.reset_every
         self.refinement = config.refinement()
-        self.stereo_fusion = (
-            StereoDepthFusion(self.max_disparity_px, config.stereo())
-            if config.stereo_depth
-            else None
-        )
+        self.stereo_fusion: StereoDepthFusion | None = None  # made for the first stereo frame
 
     @classmethod
     def from_checkpoint(
@@ -269,6 +299,8 @@ class Odometer:
         self._network_pose = np.eye(4)
         self._pose_covariance = np.zeros((6, 6))
         self._frames_in_window = 0
+        self._last_motion: torch.Tensor | None = None  # the last tracked frame's t_prev_cur
+        self._previous_view: torch.Tensor | None = None  # its image as the alignment saw it
         self._last_stamp_ns: int | None = None
         self._index = 0
         self.failed_frames = 0
@@ -296,7 +328,7 @@ class Odometer:
         """
         self._check_inputs(left, right, intrinsics, stamp_ns, baseline)
         fit = self._fit(left)  # the only place images and K are brought to the network size
-        k_net = torch.as_tensor(fit.intrinsics(intrinsics), dtype=torch.float32).to(self.device)
+        k_net = self._k_tensor(fit.intrinsics(intrinsics))
         left_small = fit.image(left)
         right_small = None if right is None else fit.image(right)
         left_t = self._to_tensor(left_small)
@@ -305,20 +337,35 @@ class Odometer:
         hidden_reset = self.reset_every > 0 and self._frames_in_window == self.reset_every
         state_in = self.model.reset_hidden(self._state) if hidden_reset else self._state
         first = self._last_stamp_ns is None
-        previous_image = state_in.previous_image
         with torch.inference_mode():
             baseline_t = torch.tensor([base], dtype=torch.float32, device=self.device)
-            out, state = self.model.step(left_t, state_in, k_net[None], baseline_t)
-            disparity, depth, measured = out.disparities[0], out.depth, None
-            if right_small is not None and self.stereo_fusion is not None:
-                disparity, measured = self._fuse_stereo(left_small, right_small, disparity)
+            out, state = self.model.step(
+                left_t, state_in, k_net[None], baseline_t, finest_only=True
+            )
+            disparity, depth, measured, measured_px = out.disparities[0], out.depth, None, None
+            view = self._wider_view(fit, left, right, intrinsics) or AlignmentView(
+                left_small, right_small, left_t, k_net, 1.0
+            )
+            if right_small is not None and self.config.stereo_depth:
+                self._prepare_stereo_fusion(float(k_net[0, 0]) * base, view.scale)
+                measured_px = self.stereo_fusion.measure(view.left, view.right)
+                measured = float(np.isfinite(measured_px).mean())
+                disparity = self._fuse_stereo(measured_px, disparity)
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
                 depth = disparity_to_depth(disparity * self.network_width, fx, base)
             residual = None if right_t is None else stereo_residual(left_t, right_t, disparity)
             motion, refinement = out.t_prev_cur[0], None
-            if not first:
+            # a reconfigured align_width changes the view's size: that one frame is not refined
+            if not first and self._previous_view.shape == view.image.shape:
+                last = self._last_motion if self.config.try_last_motion else None
                 refinement = refine_motion(
-                    previous_image, left_t, depth, motion, k_net, self.refinement
+                    self._previous_view,
+                    view.image,
+                    self._alignment_depth(view, disparity, measured_px, base),
+                    motion,
+                    view.intrinsics,
+                    replace(self.refinement, levels=self.refinement.levels + view.extra_levels),
+                    [] if last is None else [last],
                 )
                 motion = refinement.motion
         self._check_finite(stamp_ns, motion, out.t_prev_cur[0], depth, out.depth)
@@ -326,6 +373,8 @@ class Odometer:
         held = first or lost_reason is not None  # no motion enters the pose chains
         if lost_reason is None:
             self._state = state.detach()
+            self._previous_view = view.image
+            self._last_motion = None if first else motion.float()
             self._frames_in_window = 1 if hidden_reset else self._frames_in_window + 1
         t_prev_cur = np.eye(4) if held else _rigid_float64(motion)
         network_t_prev_cur = np.eye(4) if held else _rigid_float64(out.t_prev_cur[0])
@@ -400,15 +449,75 @@ class Odometer:
             f"frame at {stamp_ns} ns gave a non-finite motion or depth; holding the last pose"
         )
 
-    def _fuse_stereo(
-        self, left: np.ndarray, right: np.ndarray, disparity: torch.Tensor
-    ) -> tuple[torch.Tensor, float]:
-        """Stereo-corrected disparity (fraction of the width), kept in the network's range."""
+    def _prepare_stereo_fusion(self, fx_baseline_px: float, scale: float) -> None:
+        """Build the matcher the config names for this rig and alignment width, once."""
+        config = self.config.stereo(fx_baseline_px)
+        search_px = self.max_disparity_px * scale
+        fusion = self.stereo_fusion
+        if fusion is None or fusion.config != config or fusion.max_disparity_px != search_px:
+            self.stereo_fusion = StereoDepthFusion(search_px, config)
+
+    def _fuse_stereo(self, measured_px: np.ndarray, disparity: torch.Tensor) -> torch.Tensor:
+        """Return the network's disparity corrected by the measurement (at the view's size).
+
+        As a fraction of the width, kept in the network's range.
+        """
+        size = (self.network_width, self.network_height)
+        if measured_px.shape[::-1] != size:
+            measured_px = shrink_disparity(measured_px, size)
         network_px = disparity[0, 0].float().cpu().numpy() * self.network_width
-        fused_px, measured = self.stereo_fusion.fuse(left, right, network_px)
+        fused_px = self.stereo_fusion.fill(measured_px, network_px)
         fused_px = np.clip(fused_px, self.min_disparity_px, self.max_disparity_px)
-        fused = torch.from_numpy(fused_px / self.network_width).to(disparity)
-        return fused[None, None], measured
+        return torch.from_numpy(fused_px / self.network_width).to(disparity)[None, None]
+
+    def _wider_view(
+        self, fit: InputFit, left: np.ndarray, right: np.ndarray | None, intrinsics: np.ndarray
+    ) -> AlignmentView | None:
+        """Return the wider view ``align_width`` asks for, or None for the network's input.
+
+        The network's input (the default) is what stereo matching and the alignment see
+        unless ``align_width`` exceeds the network's width.
+        """
+        wide = alignment_fit(fit, self.config.align_width)
+        if wide is None:
+            return None
+        left_wide = wide.image(left)
+        right_wide = None if right is None else wide.image(right)
+        k_wide = self._k_tensor(wide.intrinsics(intrinsics))
+        scale = wide.size[0] / self.network_width
+        return AlignmentView(left_wide, right_wide, self._to_tensor(left_wide), k_wide, scale)
+
+    def _alignment_depth(
+        self,
+        view: AlignmentView,
+        disparity: torch.Tensor,
+        measured_px: np.ndarray | None,
+        baseline: float,
+    ) -> torch.Tensor:
+        """Return the depth to align under, at the view's size.
+
+        The measured pixels alone (inf elsewhere), unless ``refine_on_measured`` is off,
+        stereo is off, or it measured too little of the frame to align on
+        (``MIN_ALIGNMENT_MEASURED``): then ``disparity`` (the fused or the network's, a
+        fraction of the width), filled by the network.
+        """
+        fx = view.intrinsics[0, 0]
+        if (
+            measured_px is not None
+            and self.config.refine_on_measured
+            and np.isfinite(measured_px).mean() >= MIN_ALIGNMENT_MEASURED
+        ):
+            low, high = self.min_disparity_px * view.scale, self.max_disparity_px * view.scale
+            measured = torch.from_numpy(np.clip(measured_px, low, high)).to(self.device)
+            depth = torch.where(torch.isfinite(measured), fx * baseline / measured, math.inf)
+            return depth[None, None]
+        size = view.image.shape[-2:]
+        if disparity.shape[-2:] != size:
+            disparity = F.interpolate(disparity, size=size, mode="bilinear", align_corners=False)
+        return disparity_to_depth(disparity * size[1], fx.reshape(1, 1, 1, 1), baseline)
+
+    def _k_tensor(self, intrinsics: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(intrinsics, dtype=torch.float32).to(self.device)
 
     def _to_tensor(self, image: np.ndarray) -> torch.Tensor:
         """``[h, w, 3]`` uint8 -> the network's ``[1, 3, h, w]`` float input in [0, 1]."""

@@ -13,12 +13,15 @@ the network guesses from one image. So, beyond the paper, each frame's disparity
   mean of ``d_stereo / d_network`` over the measured pixels of a ``fill_window`` box around
   it: the network gives the shape, the nearby measurements its scale.
 
-Block matching is the faster choice, and the better one for the motion, but not for the
-depth (``docs/odometer_speed.md``): at 416x128 it takes about 5 ms a frame on one thread
-against SGBM's 12, and the fewer but surer matches it keeps gave the motion refinement a
-better depth to align under (t_rel 0.76 % against 2.03 % on the synthetic drive), while the
-network fills more of the image, so the depth returned scores worse (Abs Rel 0.140 against
-0.119). Everything runs at the network size on the images the network saw.
+On a wide pair such as KITTI's, block matching is the faster choice and the better one for
+the motion, but not for the depth image (``docs/odometer_accuracy.md``): at 416x128 it takes
+about 5 ms a frame on one thread against SGBM's 12, and the fewer but surer matches it keeps
+give the motion refinement a better depth to align under (SGBM's disparities run about 1 %
+short at the median, and every step came out that much too long), while the network fills
+more of the image, so the depth returned scores worse. On a narrow pair (a few centimetres,
+small disparities) semi-global matching wins on both, so the odometer's ``auto`` choice
+(:func:`auto_matcher`) goes by the rig. Everything runs at the network size on the images
+the network saw.
 No torch here: inputs and outputs are numpy arrays.
 """
 
@@ -32,6 +35,17 @@ import numpy as np
 
 _SGBM_SCALE = 16.0  # OpenCV returns fixed-point disparities with 4 fractional bits
 MATCHERS = ("block", "semi-global")
+AUTO_MATCHER = "auto"
+# ``auto`` takes block matching when a point 1 m away has at least this disparity (px at the
+# network size, fx * baseline): KITTI's 0.54 m pair has 130, where block matching gave the
+# better motion; a ZED-like 0.12 m pair has 30, where semi-global matching gave both the
+# better motion and a depth image twice as good (docs/odometer_accuracy.md).
+AUTO_BLOCK_MIN_FX_BASELINE_PX = 60.0
+
+
+def auto_matcher(fx_baseline_px: float) -> str:
+    """Return the matcher ``auto`` takes for a rig: block for wide pairs, else semi-global."""
+    return "block" if fx_baseline_px >= AUTO_BLOCK_MIN_FX_BASELINE_PX else "semi-global"
 # Each matcher's block side when the config names none: 5 px keeps SGBM's smoothing local,
 # while plain block matching, with no smoothing at all, needs 9 px to match reliably.
 _DEFAULT_BLOCK_SIZE = {"block": 9, "semi-global": 5}
@@ -82,6 +96,7 @@ class StereoDepthFusion:
 
     def __init__(self, max_disparity_px: float, config: StereoDepthConfig | None = None) -> None:
         self.config = config or StereoDepthConfig()
+        self.max_disparity_px = max_disparity_px
         # Both matchers search a multiple of 16 pixels: the smallest that covers the range.
         self.search_px = max(16, int(math.ceil(max_disparity_px / 16.0)) * 16)
         self._matcher = _create_matcher(self.config, self.search_px)
@@ -105,8 +120,8 @@ class StereoDepthFusion:
 
     def fuse(
         self, left: np.ndarray, right: np.ndarray, network_disparity_px: np.ndarray
-    ) -> tuple[np.ndarray, float]:
-        """Return the fused disparity (px, float32 ``[H, W]``) and the measured fraction.
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Return the fused disparity (px, float32 ``[H, W]``) and where it was measured (bool).
 
         ``network_disparity_px`` must be positive and have the images' size.
         """
@@ -116,8 +131,11 @@ class StereoDepthFusion:
                 "differ in size"
             )
         measured = self.measure(left, right)
-        fused = fill_unmeasured(measured, network_disparity_px, self.config.fill_window)
-        return fused, float(np.isfinite(measured).mean())
+        return self.fill(measured, network_disparity_px), np.isfinite(measured)
+
+    def fill(self, measured_px: np.ndarray, network_disparity_px: np.ndarray) -> np.ndarray:
+        """Return :func:`fill_unmeasured` of a measurement (NaN = none) with this config."""
+        return fill_unmeasured(measured_px, network_disparity_px, self.config.fill_window)
 
 
 def fill_unmeasured(measured: np.ndarray, network: np.ndarray, fill_window: int) -> np.ndarray:
