@@ -87,7 +87,8 @@ def test_replays_every_message_unchanged_with_the_recorded_timing(bag, listener,
     assert START_NS <= stamps[0] and stamps[-1] == START_NS + (FRAMES - 1) * PERIOD_NS
 
 
-def test_loop_replays_until_interrupted(bag, listener):
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
+def test_loop_replays_until_interrupted(bag, listener, stop):
     spinner, node = listener
     topic = StereoTopics().left_image
     images = []
@@ -102,7 +103,7 @@ def test_loop_replays_until_interrupted(bag, listener):
     try:
         wait_until(lambda: len(images) > 2 * FRAMES, 30, "a second loop of the bag")
     finally:
-        process.send_signal(signal.SIGINT)
+        process.send_signal(stop)
         _, err = process.communicate(timeout=20)
     assert process.returncode == 0, err
     stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in images]

@@ -31,6 +31,7 @@ from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 
 from sganvo_ros.arguments import int_in_range, non_negative_float, positive_float
+from sganvo_ros.stop_signals import StopSignals
 
 LOG = logging.getLogger("sganvo_ros.ros.play")
 MATCH_SETTLE_S = 0.5
@@ -97,8 +98,10 @@ class Player:
         clock_hz: float | None = None,
         topics: list[str] | None = None,
         qos_depth: int = 10,
+        signals: StopSignals | None = None,
     ) -> None:
         self.node, self.bag, self.rate = node, bag, rate
+        self.signals = signals
         self.clock_period = 1.0 / clock_hz if clock_hz else None
         with _opened(bag) as reader:
             available = {c.topic: c.msgtype for c in reader.connections}
@@ -128,7 +131,7 @@ class Player:
         ``MATCH_SETTLE_S`` more (localhost discovery takes milliseconds).
         """
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and self.node.context.ok():
+        while time.monotonic() < deadline and self.running():
             if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
                 time.sleep(MATCH_SETTLE_S)
                 return True
@@ -155,15 +158,20 @@ class Player:
                     start_wall, first_ns = time.monotonic(), timestamp
                 target = start_wall + (timestamp - first_ns) * 1e-9 / self.rate
                 self._wait_until(target, timestamp)
-                if not self.node.context.ok():
+                if not self.running():
                     return
                 if self.clock_pub is not None:
                     self._publish_clock(timestamp)
                 self.publishers[connection.topic].publish(bytes(raw))
                 self.published += 1
 
+    def running(self) -> bool:
+        """Neither a stop signal came nor was the context shut down."""
+        stopped = self.signals is not None and self.signals.requested
+        return not stopped and self.node.context.ok()
+
     def _wait_until(self, target: float, bag_ns: int) -> None:
-        while self.node.context.ok():
+        while self.running():
             remaining = target - time.monotonic()
             if remaining <= 0:
                 return
@@ -222,22 +230,33 @@ def main(argv: list[str] | None = None) -> int:
     context = rclpy.Context()
     rclpy.init(args=["sganvo-play", *ros_args], context=context)
     node = rclpy.create_node("sganvo_play", context=context)
+    # SIGINT/SIGTERM only set a flag that the paced loop checks: a KeyboardInterrupt raised
+    # inside a DDS call could leave the replay hanging instead of stopping it
+    with StopSignals() as signals:
+        return _play(args, context, node, signals)
+
+
+def _play(args: argparse.Namespace, context, node, signals: StopSignals) -> int:
+    """Replay the bag of ``args`` until it ends or a stop signal comes; main's exit status."""
     try:
-        player = Player(node, args.bag, args.rate, args.clock, args.topics, args.qos_depth)
+        player = Player(
+            node, args.bag, args.rate, args.clock, args.topics, args.qos_depth, signals
+        )
         if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
             args.wait_for_subscribers
         ):
             LOG.warning("not every topic has a subscriber after %.1f s", args.wait_for_subscribers)
         start = time.monotonic()
         try:
-            while context.ok():
+            while player.running():
                 player.play_once()
                 if not args.loop:
                     break
         except BagPlayError:
             player.wait_until_delivered()  # what was played before the damage still arrives
             raise
-        if not player.wait_until_delivered():
+        # stopped by a signal: go at once, without waiting for acknowledgements
+        if player.running() and not player.wait_until_delivered():
             LOG.warning("some messages were not acknowledged within %.0f s", DELIVERY_TIMEOUT_S)
         LOG.info(
             "published %d messages on %d topics in %.1f s",
