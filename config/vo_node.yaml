@@ -10,7 +10,7 @@
     # --- model ---------------------------------------------------------------------------
     checkpoint: ""            # .pt from sganvo-train; "" = the shipped sganvo_ros/models/sganvo_lite.pt
     device: "cpu"             # torch device: cpu, cuda, cuda:1, ...
-    torch_threads: 0          # [0, 1024] CPU threads for torch; 0 = all cores but one, which is
+    torch_threads: 0          # [0, 1024] CPU threads for torch and OpenCV; 0 = all cores but one, which is
                               # left to the executor and DDS (more starve them on small machines)
 
     # --- inputs (rectified stereo) ---------------------------------------------------------

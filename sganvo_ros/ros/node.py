@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import rclpy
 import torch
@@ -110,8 +111,11 @@ class VoNode(Node):
         s = self.settings
         # Torch's worker threads spin between operations; on a small machine they starve the
         # executor and DDS threads and the network itself stalls (on 2 cores, 2 threads ran the
-        # lite model slower than 1), so by default one core is left to ROS.
-        torch.set_num_threads(s.torch_threads or max(1, (os.cpu_count() or 1) - 1))
+        # lite model slower than 1), so by default one core is left to ROS. OpenCV's stereo
+        # matching gets the same number: by default it takes every core.
+        threads = s.torch_threads or max(1, (os.cpu_count() or 1) - 1)
+        torch.set_num_threads(threads)
+        cv2.setNumThreads(threads)
         checkpoint = resolve_checkpoint(s.checkpoint)
         self.odometer = Odometer.from_checkpoint(checkpoint, s.device, s.odometer_config())
         self._status = NodeStatus(s.warn_period)

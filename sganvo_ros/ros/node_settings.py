@@ -58,7 +58,8 @@ class NodeSettings:
     checkpoint: str = field(default="", **_doc("model checkpoint; empty = the shipped model"))
     device: str = field(default="cpu", **_doc("torch device: cpu, cuda, cuda:1, ..."))
     torch_threads: int = field(
-        default=0, **_doc("CPU threads for torch; 0 = all cores but one (left to ROS)", (0, 1024))
+        default=0,
+        **_doc("CPU threads for torch and OpenCV; 0 = all cores but one (left to ROS)", (0, 1024)),
     )
     left_image_topic: str = field(default="left/image_rect", **_doc("left rectified image"))
     right_image_topic: str = field(default="right/image_rect", **_doc("right rectified image"))
