@@ -30,7 +30,7 @@ from sganvo_ros.ros.conversion import (
 )
 from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import OdometerConfig
-from sganvo_ros.vo.stereo_depth import AUTO_MATCHER, MATCHERS
+from sganvo_ros.vo.stereo_depth import AUTO_MATCHER, MATCHER_CHOICES
 
 TOPIC_PARAMETERS = (
     "left_image_topic",
@@ -273,8 +273,8 @@ class NodeSettings:
                 "best_effort or reliable",
             ),
             "stereo_matcher": (
-                self.stereo_matcher in (AUTO_MATCHER, *MATCHERS),
-                " or ".join((AUTO_MATCHER, *MATCHERS)),
+                self.stereo_matcher in MATCHER_CHOICES,
+                " or ".join(MATCHER_CHOICES),
             ),
             "input_fit": (self.input_fit in INPUT_FITS, " or ".join(INPUT_FITS)),
             "refine_finest_level": (

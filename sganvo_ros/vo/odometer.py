@@ -59,7 +59,7 @@ from sganvo_ros.vo.motion_refinement import RefinementConfig, RefinementResult, 
 from sganvo_ros.vo.network_input import InputFit, check_input_fit
 from sganvo_ros.vo.stereo_depth import (
     AUTO_MATCHER,
-    MATCHERS,
+    MATCHER_CHOICES,
     StereoDepthConfig,
     StereoDepthFusion,
     auto_matcher,
@@ -159,10 +159,9 @@ class OdometerConfig:
         self.refinement()  # validates the refinement fields
         if not isinstance(self.align_width, int) or self.align_width < 0:
             raise ValueError(f"align_width must be 0 or a width in px, got {self.align_width!r}")
-        if self.stereo_matcher not in (AUTO_MATCHER, *MATCHERS):
+        if self.stereo_matcher not in MATCHER_CHOICES:
             raise ValueError(
-                f"stereo matcher must be one of {(AUTO_MATCHER, *MATCHERS)}, "
-                f"got {self.stereo_matcher!r}"
+                f"stereo matcher must be one of {MATCHER_CHOICES}, got {self.stereo_matcher!r}"
             )
         check_input_fit(self.input_fit)
         positive = {
@@ -361,7 +360,7 @@ class Odometer:
                 refinement = refine_motion(
                     self._previous_view,
                     view.image,
-                    self._alignment_depth(view, disparity, measured_px, base),
+                    self._alignment_depth(view, disparity, measured_px, measured, base),
                     motion,
                     view.intrinsics,
                     replace(self.refinement, levels=self.refinement.levels + view.extra_levels),
@@ -492,20 +491,22 @@ class Odometer:
         view: AlignmentView,
         disparity: torch.Tensor,
         measured_px: np.ndarray | None,
+        measured: float | None,
         baseline: float,
     ) -> torch.Tensor:
         """Return the depth to align under, at the view's size.
 
-        The measured pixels alone (inf elsewhere), unless ``refine_on_measured`` is off,
-        stereo is off, or it measured too little of the frame to align on
-        (``MIN_ALIGNMENT_MEASURED``): then ``disparity`` (the fused or the network's, a
-        fraction of the width), filled by the network.
+        The measured pixels ``measured_px`` alone (inf elsewhere), unless
+        ``refine_on_measured`` is off, stereo is off (``measured``, their fraction, is None),
+        or it measured too little of the frame to align on (``MIN_ALIGNMENT_MEASURED``):
+        then ``disparity`` (the fused or the network's, a fraction of the width), filled by
+        the network.
         """
         fx = view.intrinsics[0, 0]
         if (
-            measured_px is not None
+            measured is not None
             and self.config.refine_on_measured
-            and np.isfinite(measured_px).mean() >= MIN_ALIGNMENT_MEASURED
+            and measured >= MIN_ALIGNMENT_MEASURED
         ):
             low, high = self.min_disparity_px * view.scale, self.max_disparity_px * view.scale
             measured = torch.from_numpy(np.clip(measured_px, low, high)).to(self.device)

@@ -36,6 +36,7 @@ import numpy as np
 _SGBM_SCALE = 16.0  # OpenCV returns fixed-point disparities with 4 fractional bits
 MATCHERS = ("block", "semi-global")
 AUTO_MATCHER = "auto"
+MATCHER_CHOICES = (AUTO_MATCHER, *MATCHERS)  # what the odometer and vo_node accept
 # ``auto`` takes block matching when a point 1 m away has at least this disparity (px at the
 # network size, fx * baseline): KITTI's 0.54 m pair has 130, where block matching gave the
 # better motion; a ZED-like 0.12 m pair has 30, where semi-global matching gave both the
