@@ -40,7 +40,9 @@ from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TRAJECTORY = ROOT.parent / "shared" / "data" / "kitti_odometry_gt_poses" / "10.txt"
-_BEFORE = {"try_last_motion": False, "refine_on_measured": False}  # the means added one by one
+# the means added one by one: each row has those of the rows above it
+_BEFORE = {"try_last_motion": False, "refine_on_measured": False, "keyframe_max_flow_px": 0.0}
+_FRAME_TO_FRAME = {"keyframe_max_flow_px": 0.0}
 STAGES = {
     "network alone (the paper)": OdometerConfig(refine_iterations=0, stereo_depth=False),
     "+ motion refinement, 8 steps/level": OdometerConfig(
@@ -48,16 +50,19 @@ STAGES = {
     ),
     "+ motion refinement, 20 steps/level": OdometerConfig(stereo_depth=False, **_BEFORE),
     "+ the last motion as a second start": OdometerConfig(
-        stereo_depth=False, refine_on_measured=False
+        stereo_depth=False, refine_on_measured=False, **_FRAME_TO_FRAME
     ),
-    "+ stereo depth fusion, semi-global matching (the default before)": OdometerConfig(
+    "+ stereo depth fusion, semi-global matching (the first default)": OdometerConfig(
         stereo_matcher="semi-global", **_BEFORE
     ),
     "+ stereo depth fusion, block matching": OdometerConfig(**_BEFORE),
     "+ block matching, the last motion as a second start": OdometerConfig(
-        refine_on_measured=False
+        refine_on_measured=False, **_FRAME_TO_FRAME
     ),
-    "+ aligned under the measured pixels alone (the node's default)": OdometerConfig(),
+    "+ aligned under the measured pixels alone (the default before)": OdometerConfig(
+        **_FRAME_TO_FRAME
+    ),
+    "+ aligned against a keyframe (the node's default)": OdometerConfig(),
     "the node's default, last refinement level at full size": OdometerConfig(
         refine_finest_level=0
     ),

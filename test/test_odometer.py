@@ -1,4 +1,5 @@
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -220,7 +221,9 @@ def test_stereo_depth_fusion_brings_the_depth_to_the_rendered_truth(tmp_path):
 
 
 def test_pose_covariance_composes_the_step_covariances_along_the_chain():
-    estimates = _run(Odometer(tiny_model()), [(left, None) for left, _ in FRAMES])
+    """Frame to frame; with keyframes it composes from the keyframe's (test_keyframe.py)."""
+    frame_to_frame = OdometerConfig(keyframe_max_flow_px=0.0)
+    estimates = _run(Odometer(tiny_model(), frame_to_frame), [(left, None) for left, _ in FRAMES])
     assert not estimates[0].pose_covariance.any() and estimates[0].covariance_source == "first"
     expected, pose = np.zeros((6, 6)), np.eye(4)
     for estimate in estimates[1:]:
@@ -403,8 +406,8 @@ def test_a_diverged_refinement_is_lost(monkeypatch):
     refine = odometer_module.refine_motion
     growth = {"factor": 1.5}
 
-    def diverging(*args):
-        result = refine(*args)
+    def diverging(*args, **kwargs):
+        result = refine(*args, **kwargs)
         return RefinementResult(
             result.motion, False, result.start_cost, growth["factor"] * result.start_cost, 0.05
         )
@@ -439,23 +442,27 @@ def _recording_refinement(monkeypatch):
     refine = odometer_module.refine_motion
     calls = []
 
-    def recording(previous, current, depth, start, k, config, guesses):
-        calls.append({"depth": depth.clone(), "start": start, "guesses": list(guesses)})
-        return refine(previous, current, depth, start, k, config, guesses)
+    def recording(previous, current, depth, start, k, config, guesses, still=None):
+        calls.append(
+            {"depth": depth.clone(), "start": start, "guesses": list(guesses), "still": still}
+        )
+        return refine(previous, current, depth, start, k, config, guesses, still)
 
     monkeypatch.setattr(odometer_module, "refine_motion", recording)
     return calls
 
 
 def test_the_refinement_also_starts_from_the_last_motion(monkeypatch):
+    """Against the previous frame (against a keyframe, test_keyframe.py)."""
     calls = _recording_refinement(monkeypatch)
-    estimates = _run(Odometer(tiny_model()), FRAMES[:4])
+    frame_to_frame = OdometerConfig(keyframe_max_flow_px=0.0)
+    estimates = _run(Odometer(tiny_model(), frame_to_frame), FRAMES[:4])
     assert calls[0]["guesses"] == []  # the second frame: no motion before it
     for call, before in zip(calls[1:], estimates[1:], strict=False):
         (guess,) = call["guesses"]
         np.testing.assert_allclose(guess.double().numpy(), before.t_prev_cur, atol=1e-6)
     calls.clear()
-    _run(Odometer(tiny_model(), OdometerConfig(try_last_motion=False)), FRAMES[:4])
+    _run(Odometer(tiny_model(), replace(frame_to_frame, try_last_motion=False)), FRAMES[:4])
     assert all(call["guesses"] == [] for call in calls)
 
 

@@ -137,6 +137,14 @@ class NodeSettings:
         default=True,
         **_doc("align under the stereo-measured pixels alone, not the network's fill", live=True),
     )
+    keyframe_max_flow_px: float = field(
+        default=5.0,
+        **_doc(
+            "align against a keyframe until the mean flow from it passes this (px); 0 = off",
+            (0.0, 1e6),
+            live=True,
+        ),
+    )
     align_width: int = field(
         default=0,
         **_doc(
@@ -344,6 +352,7 @@ class NodeSettings:
             try_last_motion=self.try_last_motion,
             refine_on_measured=self.refine_on_measured,
             align_width=self.align_width,
+            keyframe_max_flow_px=self.keyframe_max_flow_px,
             input_fit=self.input_fit,
             covariance_scale=self.covariance_scale,
             covariance_scale_stddev=self.covariance_scale_stddev,

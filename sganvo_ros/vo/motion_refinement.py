@@ -265,6 +265,7 @@ def refine_motion(
     intrinsics: torch.Tensor,
     config: RefinementConfig,
     alternatives: Sequence[torch.Tensor] = (),
+    still: torch.Tensor | None = None,
 ) -> RefinementResult:
     """Refine ``t_prev_cur`` ``[4, 4]``: the motion to use, whether refined, and its costs.
 
@@ -273,7 +274,9 @@ def refine_motion(
     odometer passes the last frame's motion); the alignment starts from whichever of them
     and ``t_prev_cur`` explains the coarsest level best, so a network that turns the wrong
     way in a sharp corner is outvoted by a camera that keeps turning. The result is still
-    kept only when it explains the images better than ``t_prev_cur`` itself.
+    kept only when it explains the images better than ``t_prev_cur`` itself. ``still``: the
+    ``[4, 4]`` that means "no motion" for ``try_still`` (the identity, unless ``previous`` is
+    an older image than the last frame's: then the last frame's pose in it).
     ``previous``/``current``: ``[1, 3, H, W]`` in [0, 1]; ``depth``: ``[1, 1, H, W]`` metres
     of the current frame, ``inf`` at pixels to leave out of the alignment; ``intrinsics``:
     ``[3, 3]`` at that size.
@@ -314,7 +317,7 @@ def refine_motion(
     normal_matrix = None if last is None else last.normal_matrix
     variance = None if last is None else last.residual_variance
     if config.try_still:
-        still = torch.eye(4, dtype=estimate.dtype)
+        still = torch.eye(4, dtype=estimate.dtype) if still is None else still.to(estimate)
         still_cost, still_residual = _photometric(
             previous_grey, current_grey, depth, still, intrinsics, config
         )

@@ -54,7 +54,12 @@ from sganvo_ros.geometry import (
 from sganvo_ros.model import SGANVO
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 from sganvo_ros.vo.alignment_view import AlignmentView, alignment_fit, shrink_disparity
-from sganvo_ros.vo.covariance import alignment_covariance, compose_covariance
+from sganvo_ros.vo.covariance import (
+    alignment_covariance,
+    calibrated_covariance,
+    compose_covariance,
+)
+from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
 from sganvo_ros.vo.motion_refinement import RefinementConfig, RefinementResult, refine_motion
 from sganvo_ros.vo.network_input import InputFit, check_input_fit
 from sganvo_ros.vo.stereo_depth import (
@@ -111,7 +116,10 @@ class OdometerConfig:
     to the fused depth. The depth returned is the fused one either way. ``align_width``: 0 =
     stereo matching and the alignment run on the network's input; wider = on the same crop
     of the camera image at up to this width (:mod:`sganvo_ros.vo.alignment_view`: more
-    accurate on large images and narrow pairs, and slower).
+    accurate on large images and narrow pairs, and slower). ``keyframe_max_flow_px``: align
+    each frame against a keyframe, not the frame before it, until the mean optical flow from
+    the keyframe passes this many pixels at the network's width (:mod:`sganvo_ros.vo.keyframe`;
+    0 = always the previous frame).
 
     ``input_fit``: how an image of another shape reaches the network size, ``crop`` (the
     centred band of the network's aspect, then a resize: square pixels stay square) or
@@ -137,6 +145,7 @@ class OdometerConfig:
     try_last_motion: bool = True
     refine_on_measured: bool = True
     align_width: int = 0
+    keyframe_max_flow_px: float = 5.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
     input_fit: str = "crop"
@@ -157,6 +166,11 @@ class OdometerConfig:
         if self.reset_every < -1:
             raise ValueError(f"reset_every must be -1, 0 or positive, got {self.reset_every}")
         self.refinement()  # validates the refinement fields
+        if not (math.isfinite(self.keyframe_max_flow_px) and self.keyframe_max_flow_px >= 0):
+            raise ValueError(
+                f"keyframe_max_flow_px must be 0 (off) or a flow in px, got "
+                f"{self.keyframe_max_flow_px!r}"
+            )
         if not isinstance(self.align_width, int) or self.align_width < 0:
             raise ValueError(f"align_width must be 0 or a width in px, got {self.align_width!r}")
         if self.stereo_matcher not in MATCHER_CHOICES:
@@ -300,6 +314,7 @@ class Odometer:
         self._frames_in_window = 0
         self._last_motion: torch.Tensor | None = None  # the last tracked frame's t_prev_cur
         self._previous_view: torch.Tensor | None = None  # its image as the alignment saw it
+        self._keyframe: Keyframe | None = None  # what the next frame is aligned against
         self._last_stamp_ns: int | None = None
         self._index = 0
         self.failed_frames = 0
@@ -353,20 +368,15 @@ class Odometer:
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
                 depth = disparity_to_depth(disparity * self.network_width, fx, base)
             residual = None if right_t is None else stereo_residual(left_t, right_t, disparity)
-            motion, refinement = out.t_prev_cur[0], None
+            motion, refinement, t_key_cur, alignment_depth = out.t_prev_cur[0], None, None, None
             # a reconfigured align_width changes the view's size: that one frame is not refined
             if not first and self._previous_view.shape == view.image.shape:
-                last = self._last_motion if self.config.try_last_motion else None
-                refinement = refine_motion(
-                    self._previous_view,
-                    view.image,
-                    self._alignment_depth(view, disparity, measured_px, measured, base),
-                    motion,
-                    view.intrinsics,
-                    replace(self.refinement, levels=self.refinement.levels + view.extra_levels),
-                    [] if last is None else [last],
+                alignment_depth = self._alignment_depth(
+                    view, disparity, measured_px, measured, base
                 )
-                motion = refinement.motion
+                refinement, motion, t_key_cur = self._align(
+                    view, alignment_depth, motion, residual
+                )
         self._check_finite(stamp_ns, motion, out.t_prev_cur[0], depth, out.depth)
         lost_reason = self._lost_reason(residual, refinement)
         held = first or lost_reason is not None  # no motion enters the pose chains
@@ -384,13 +394,22 @@ class Odometer:
         elif lost_reason is not None:
             step_covariance, covariance_source = LOST_VARIANCE * np.eye(6), "lost"
         else:
-            step_covariance, covariance_source = self._step_covariance(
-                t_prev_cur, refinement, residual
+            key_cur = None if t_key_cur is None else _rigid_float64(t_key_cur)
+            step_covariance, key_covariance, covariance_source = self._step_covariance(
+                t_prev_cur, refinement, residual, key_cur
             )
-            self._pose_covariance = compose_covariance(
-                self._pose_covariance, self._pose, step_covariance, t_prev_cur
-            )
+            if key_covariance is None:
+                self._pose_covariance = compose_covariance(
+                    self._pose_covariance, self._pose, step_covariance, t_prev_cur
+                )
+            else:
+                keyframe = self._keyframe
+                self._pose_covariance = compose_covariance(
+                    keyframe.pose_covariance, keyframe.pose, key_covariance, key_cur
+                )
         self._pose = self._pose @ t_prev_cur
+        if lost_reason is None:
+            self._follow_keyframe(view, t_key_cur, alignment_depth)
         dt_s = None if first else (stamp_ns - self._last_stamp_ns) * 1e-9
         if lost_reason is None:
             self._last_stamp_ns = int(stamp_ns)
@@ -531,24 +550,95 @@ class Odometer:
         network_size = (self.network_width, self.network_height)
         return InputFit.choose((width, height), network_size, self.config.input_fit)
 
+    def _align(
+        self,
+        view: AlignmentView,
+        depth: torch.Tensor,
+        start: torch.Tensor,
+        stereo: float | None,
+    ) -> tuple[RefinementResult, torch.Tensor, torch.Tensor | None]:
+        """Refine the network's motion ``start``: against the keyframe, else the last frame.
+
+        Returns the alignment, the frame's motion ``T_prev_cur`` and ``T_key_cur`` (None when
+        the keyframe did not carry the frame: then this frame becomes the next keyframe).
+        The keyframe's alignment counts only when it is kept and not lost; otherwise the
+        frame is aligned to the previous one, as without keyframes.
+        """
+        config = replace(self.refinement, levels=self.refinement.levels + view.extra_levels)
+        last = self._last_motion if self.config.try_last_motion else None
+        keyframe = self._keyframe
+        if keyframe is not None and keyframe.image.shape == view.image.shape:
+            t_key_prev = keyframe.t_key_prev
+            guesses = [t_key_prev @ m.double() for m in [start, *([] if last is None else [last])]]
+            result = refine_motion(
+                keyframe.image,
+                view.image,
+                depth,
+                guesses[0],
+                view.intrinsics,
+                config,
+                guesses[1:],
+                still=t_key_prev,
+            )
+            if result.kept and self._lost_reason(stereo, result) is None:
+                return result, torch.linalg.inv(t_key_prev) @ result.motion, result.motion
+            if keyframe.frames == 0:  # the keyframe is the previous frame: nothing to retry
+                return result, result.motion, None
+        result = refine_motion(
+            self._previous_view,
+            view.image,
+            depth,
+            start,
+            view.intrinsics,
+            config,
+            [] if last is None else [last],
+        )
+        return result, result.motion, None
+
+    def _follow_keyframe(
+        self, view: AlignmentView, t_key_cur: torch.Tensor | None, depth: torch.Tensor | None
+    ) -> None:
+        """After a tracked frame: keep the keyframe, or take this frame as the new one."""
+        limit = self.config.keyframe_max_flow_px
+        keyframe = self._keyframe
+        if limit > 0 and t_key_cur is not None and keyframe is not None:
+            flow = mean_flow_px(depth, t_key_cur, view.intrinsics, self.refinement.max_depth_m)
+            if flow / view.scale <= limit:
+                keyframe.t_key_prev = t_key_cur.double()
+                keyframe.frames += 1
+                return
+        self._keyframe = Keyframe.at(view.image, self._pose, self._pose_covariance)
+
     def _step_covariance(
         self,
         t_prev_cur: np.ndarray,
         refinement: RefinementResult | None,
         residual: float | None,
-    ) -> tuple[np.ndarray, str]:
-        """Return the alignment's covariance of a kept refinement, else the fixed fallback."""
+        t_key_cur: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray | None, str]:
+        """Return the step's covariance, that of ``T_key_cur`` (or None), and their source.
+
+        The alignment's of a kept refinement (of ``T_key_cur`` when the keyframe carried
+        the frame), else the fixed fallback.
+        """
         cfg = self.config
-        if refinement is not None and refinement.kept and refinement.normal_matrix is not None:
-            covariance = alignment_covariance(
-                refinement.normal_matrix.cpu().numpy(),
-                refinement.residual_variance,
-                t_prev_cur,
-                cfg.covariance_scale,
-                cfg.covariance_scale_stddev,
-            )
-            return covariance, "alignment"
-        return fixed_step_covariance(cfg, residual), "fixed"
+        if refinement is None or not refinement.kept or refinement.normal_matrix is None:
+            return fixed_step_covariance(cfg, residual), None, "fixed"
+        aligned = t_prev_cur if t_key_cur is None else t_key_cur
+        raw = alignment_covariance(
+            refinement.normal_matrix.cpu().numpy(),
+            refinement.residual_variance,
+            aligned,
+            cfg.covariance_scale,
+        )
+        if t_key_cur is None:
+            step = calibrated_covariance(raw, t_prev_cur[:3, 3], 1.0, cfg.covariance_scale_stddev)
+            return step, None, "alignment"
+        t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
+        step, key = step_from_keyframe(
+            raw, t_key_prev, t_prev_cur, t_key_cur, cfg.covariance_scale_stddev
+        )
+        return step, key, "alignment"
 
     def _check_inputs(self, left, right, intrinsics, stamp_ns, baseline) -> None:
         for name, image in (("left", left), ("right", right)):

@@ -1,0 +1,96 @@
+"""Keyframe alignment: measure each frame against an older image while it still overlaps.
+
+Why: a frame aligned to the frame before it adds that alignment's small error to the pose
+chain every frame, so drift grows with the number of frames even when the camera barely
+moves. Aligning against a keyframe, as DSO and SVO do, measures ``T_key_cur`` directly: the
+errors of the frames since the keyframe do not add up, and a camera that waits adds none.
+The keyframe is the image alone. The depth that carries the alignment is still the current
+frame's (stereo measures it anew every frame), so nothing of the keyframe goes stale but
+its appearance. A new keyframe is taken once the mean optical flow from the keyframe passes a
+limit (DSO's criterion: beyond it occlusions and perspective change spoil the alignment), or
+when the alignment against it fails and the odometer falls back to the previous frame.
+
+Covariances follow the convention of :mod:`sganvo_ros.vo.covariance`. The step
+``T_prev_cur = T_key_prev^-1 T_key_cur`` takes the alignment's covariance of ``T_key_cur``,
+rotated into the previous camera's axes (``T_key_prev`` counted as known), and the pose's
+covariance is composed from the keyframe's pose, not along every frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from sganvo_ros.geometry import backproject
+from sganvo_ros.vo.covariance import calibrated_covariance
+
+FLOW_STRIDE = 4  # the flow is averaged over every 4th pixel of every 4th row: plenty
+
+
+@dataclass
+class Keyframe:
+    """The image the next frame is aligned against, and where the last tracked frame is."""
+
+    image: torch.Tensor  # [1, 3, H, W] as the alignment saw it
+    pose: np.ndarray  # [4, 4] T_odom_key
+    pose_covariance: np.ndarray  # [6, 6] of ``pose``
+    t_key_prev: torch.Tensor  # [4, 4] float64: the last tracked frame in the keyframe
+    frames: int = 0  # frames tracked against this keyframe
+
+    @classmethod
+    def at(cls, image: torch.Tensor, pose: np.ndarray, pose_covariance: np.ndarray) -> Keyframe:
+        """Take a keyframe at the frame just tracked (so ``t_key_prev`` is the identity)."""
+        eye = torch.eye(4, dtype=torch.float64, device=image.device)
+        return cls(image, pose.copy(), pose_covariance.copy(), eye)
+
+
+def mean_flow_px(
+    depth: torch.Tensor, t_key_cur: torch.Tensor, intrinsics: torch.Tensor, max_depth_m: float
+) -> float:
+    """Mean pixel motion of the current frame's points when seen from the keyframe.
+
+    ``depth`` ``[1, 1, H, W]`` metres (``inf`` or beyond ``max_depth_m``: left out, as in
+    the alignment); ``t_key_cur`` ``[4, 4]``; ``intrinsics`` ``[3, 3]`` at ``depth``'s size.
+    Points that land behind the keyframe count as infinite flow, and so does a frame with
+    no usable point: both call for a new keyframe.
+    """
+    sampled = depth[..., ::FLOW_STRIDE, ::FLOW_STRIDE].double()
+    k = intrinsics.double().clone()
+    k[:2] /= FLOW_STRIDE  # the subsampled grid's intrinsics: its pixel (u, v) is (4u, 4v)
+    usable = (sampled < max_depth_m).flatten()
+    if not bool(usable.any()):
+        return math.inf
+    points = backproject(torch.where(sampled < max_depth_m, sampled, 1.0), k[None])[0]
+    points = points[:, usable]
+    pixels = (k @ points)[:2] / points[2:3]
+    moved = k @ (t_key_cur[:3, :3].double() @ points + t_key_cur[:3, 3:].double())
+    if not bool((moved[2] > 1e-3).all()):
+        return math.inf
+    flow = (moved[:2] / moved[2:3] - pixels).norm(dim=0) * FLOW_STRIDE
+    return float(flow.mean())
+
+
+def step_from_keyframe(
+    raw_key_cur: np.ndarray,
+    t_key_prev: np.ndarray,
+    t_prev_cur: np.ndarray,
+    t_key_cur: np.ndarray,
+    scale_stddev: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the covariances of ``T_prev_cur`` and of ``T_key_cur`` from one alignment.
+
+    ``raw_key_cur``: the alignment's scaled ``sigma^2 H^-1`` of ``T_key_cur``, in the
+    keyframe's axes. Both get the relative length uncertainty ``scale_stddev`` along their
+    own translation: a stereo scale error stretches every step alike.
+    """
+    rotation = np.asarray(t_key_prev, dtype=np.float64)[:3, :3].T
+    rotate = np.zeros((6, 6))
+    rotate[:3, :3] = rotate[3:, 3:] = rotation
+    step = rotate @ raw_key_cur @ rotate.T
+    return (
+        calibrated_covariance(0.5 * (step + step.T), t_prev_cur[:3, 3], 1.0, scale_stddev),
+        calibrated_covariance(raw_key_cur, t_key_cur[:3, 3], 1.0, scale_stddev),
+    )
