@@ -12,7 +12,8 @@ reset is still estimated from the two real frames around it and the trajectory n
 Each frame's motion from the pose network is refined by direct photometric alignment
 under the frame's depth (:mod:`sganvo_ros.vo.motion_refinement`), unless
 ``refine_iterations`` is 0: the network gives the start and the metric scale, the
-alignment the precision.
+alignment the precision. The image aligned against is a keyframe while the camera moves
+slowly (``keyframe_max_flow_px``, :mod:`sganvo_ros.vo.keyframe`), else the previous frame.
 
 The right image, when given, is used twice. With ``stereo_depth`` (the default) the
 network's depth is corrected wherever the stereo pair measures disparity
