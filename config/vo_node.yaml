@@ -67,7 +67,7 @@
                               # where it explains the images better than the network's
     refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under
                               # the network's fill between them
-    keyframe_max_flow_px: 5.0 # [live, >= 0] align each frame against a keyframe, not the frame
+    keyframe_max_flow_px: 2.0 # [live, >= 0] align each frame against a keyframe, not the frame
                               # before it, until the mean optical flow from the keyframe passes
                               # this many pixels (at the network's 416 width): a robot that
                               # waits or creeps adds no drift; 0 = always the previous frame

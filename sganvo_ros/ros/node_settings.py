@@ -138,7 +138,7 @@ class NodeSettings:
         **_doc("align under the stereo-measured pixels alone, not the network's fill", live=True),
     )
     keyframe_max_flow_px: float = field(
-        default=5.0,
+        default=2.0,
         **_doc(
             "align against a keyframe until the mean flow from it passes this (px); 0 = off",
             (0.0, 1e6),

@@ -146,7 +146,7 @@ class OdometerConfig:
     try_last_motion: bool = True
     refine_on_measured: bool = True
     align_width: int = 0
-    keyframe_max_flow_px: float = 5.0
+    keyframe_max_flow_px: float = 2.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
     input_fit: str = "crop"
