@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm import tqdm
 
-from sganvo_ros.arguments import int_in_range
+from sganvo_ros.arguments import int_in_range, non_negative_float
 from sganvo_ros.covariance_file import write_covariances
 from sganvo_ros.evaluate.alignment import ALIGNMENTS
 from sganvo_ros.evaluate.consistency import CovarianceConsistency
@@ -191,6 +191,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "input; wider is more accurate on big images and slower)",
     )
     parser.add_argument(
+        "--keyframe-max-flow-px",
+        type=non_negative_float,
+        help="align against a keyframe until the mean flow from it passes this many pixels "
+        "(default: the odometer's; 0 = always the previous frame)",
+    )
+    parser.add_argument(
         "--refine-finest-level",
         type=int_in_range(0),
         help="the last refinement level aligned (default: the odometer's; 0 = full size)",
@@ -220,6 +226,7 @@ def run(args: argparse.Namespace) -> int:
     given = {
         "refine_iterations": args.refine_iterations,
         "refine_finest_level": args.refine_finest_level,
+        "keyframe_max_flow_px": args.keyframe_max_flow_px,
     }
     refinement = {key: value for key, value in given.items() if value is not None}
     odometer = Odometer.from_checkpoint(
