@@ -20,7 +20,7 @@ from sganvo_ros.geometry import disparity_to_depth, mat_to_pose_vec
 from sganvo_ros.losses import DistillationTargets
 from sganvo_ros.model import SGANVOConfig, StepOutput
 from sganvo_ros.vo.motion_refinement import RefinementConfig, refine_motion
-from sganvo_ros.vo.stereo_depth import StereoDepthFusion, fill_unmeasured
+from sganvo_ros.vo.stereo_depth import StereoDepthFusion
 
 
 def _to_uint8(image: torch.Tensor) -> np.ndarray:
@@ -75,9 +75,7 @@ class OdometerTeacher:
                 if t == 0 and previous is None:
                     continue
                 network = outputs[t].disparities[0][b, 0].detach().float().cpu().numpy()
-                fused_px = fill_unmeasured(
-                    measured, network * self.width, self.fusion.config.fill_window
-                )
+                fused_px = self.fusion.fill(measured, network * self.width)
                 fused_px = np.clip(fused_px, self.min_disparity_px, self.max_disparity_px)
                 depth = disparity_to_depth(
                     torch.from_numpy(fused_px)[None, None], k[0, 0], float(baseline[b])
