@@ -5,25 +5,30 @@ This runs the odometer over drives of ``config/shipped_drives.yaml`` (rendered i
 ``--data`` when missing) and compares each frame's motion error with its reported
 covariance (:mod:`sganvo_ros.evaluate.consistency`):
 
-1. **Calibration**, on training drives (``--calibrate``): the alignment's covariance is
-   ``kappa sigma^2 H^-1`` plus ``s^2 t t^T`` along the step (:mod:`sganvo_ros.vo.covariance`);
-   ``kappa`` and ``s`` are fitted so that the median NEES of the translation and of the
-   rotation part each equal the chi-square median of 3 degrees of freedom. The median, not the
+1. **Calibration**, on training drives of KITTI's rig (``--calibrate``): the alignment's
+   covariance is ``kappa sigma^2 H^-1`` plus the depth's term of a disparity noise of
+   ``sigma_d`` px (:mod:`sganvo_ros.vo.covariance`); ``kappa`` and ``sigma_d`` are fitted so
+   that the median NEES of the translation and of the rotation part each equal the
+   chi-square median of 3 degrees of freedom. The median, not the
    likelihood: the errors have heavy tails (a sharp corner where the alignment settles in the
    wrong minimum), and a Gaussian fit lets those few frames inflate every other frame's
    covariance (maximum likelihood gave kappa 178 and a held-out NEES of 0.2 on the drives
    without such corners).
-2. **Consistency**, on the held-out test drives (``--test``), one row per covariance:
-   the network alone (the paper's method, no refinement and no fusion) with the fixed
-   fallback, which is all it has; the default odometer with the fixed fallback (what the
-   node published before), with the raw ``sigma^2 H^-1``, with the factors fitted in step 1,
-   and with the factors ``OdometerConfig`` ships.
+2. **Consistency**, on the held-out test drives (``--test``) and on drives through robot
+   stereo rigs that no calibration saw (``--rig-test``, rendered here with seeds of their
+   own: a ZED-, a RealSense- and an OAK-D-like camera, and a ZED on a robot that waits, then
+   creeps), one row per covariance: the network alone (the paper's method, no refinement
+   and no fusion) with the fixed fallback, which is all it has; the default odometer with
+   the fixed fallback (what the node published before), with the photometric term alone
+   (``sigma^2 H^-1``), with the factors fitted in step 1, and with the factors
+   ``OdometerConfig`` ships.
 
 Every row scores the same frames: a frame without an alignment covariance (the refinement
 was not kept) carries the fixed fallback in every row of the odometer, as the odometer does.
 The first frame and lost frames are counted, not scored.
 
-    .venv/bin/python bench/covariance_consistency.py [--frames 300] [--calibration-frames 150]
+    .venv/bin/python bench/covariance_consistency.py [--frames 300] [--calibration-frames 150] \
+        [--rig-frames 200]
 
 Writes ``bench/results/covariance_consistency.{json,md,png}``.
 """
@@ -43,18 +48,26 @@ from machine import cpu_name
 from tqdm import tqdm
 
 from sganvo_ros.checkpoint import shipped_checkpoint
+from sganvo_ros.data.camera_rig import make_rig
 from sganvo_ros.data.drive_list import find_drive, read_drive_list, render_drive
 from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.data.synth import synthesize
 from sganvo_ros.evaluate.consistency import CovarianceConsistency, motion_error
 from sganvo_ros.evaluate.table import format_table
-from sganvo_ros.vo.covariance import calibrated_covariance
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig, fixed_step_covariance
 
 LOG = logging.getLogger("covariance_consistency")
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
-KAPPAS = np.logspace(0.0, 3.0, 121)
-SCALE_STDDEVS = np.linspace(0.0, 0.06, 61)
+KAPPAS = np.logspace(-2.0, 3.0, 101)
+DISPARITY_STDDEVS = np.linspace(0.0, 5.0, 101)  # px
+# (name, sganvo-synth --rig, --profile, seed): rigs no calibration drive was filmed through
+RIG_TESTS = (
+    ("zed", "zed", "random", 5200),
+    ("d435", "realsense_d435", "random", 5201),
+    ("oak_d", "oak_d", "random", 5202),
+    ("slow_start_zed", "zed", "slow_start", 5203),
+)
 CHI2_MEDIAN_3 = 2.365973884375338  # the median of chi-square with 3 degrees of freedom
 
 
@@ -64,8 +77,7 @@ class Frame:
 
     estimate: np.ndarray
     truth: np.ndarray
-    raw: np.ndarray  # the odometer's covariance with kappa 1 and s 0
-    from_alignment: bool
+    terms: tuple[np.ndarray, np.ndarray] | None  # photometric and depth term; None: fallback
     fixed: np.ndarray  # the fixed fallback for this frame
 
 
@@ -92,8 +104,7 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
                 Frame(
                     estimate.t_prev_cur,
                     np.linalg.inv(previous_gt) @ frame.gt_pose,
-                    estimate.step_covariance,
-                    estimate.covariance_source == "alignment",
+                    estimate.step_covariance_terms,
                     fixed_step_covariance(odometer.config, estimate.stereo_residual),
                 )
             )
@@ -102,38 +113,38 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
     return result
 
 
-def calibrated(frame: Frame, kappa: float, scale_stddev: float) -> np.ndarray:
+def calibrated(frame: Frame, kappa: float, disparity_stddev: float) -> np.ndarray:
     """Return the covariance the odometer reports for this frame with these factors."""
-    if not frame.from_alignment:
+    if frame.terms is None:
         return frame.fixed
-    return calibrated_covariance(frame.raw, frame.estimate[:3, 3], kappa, scale_stddev)
+    photometric, depth = frame.terms
+    return kappa * photometric + disparity_stddev**2 * depth
 
 
 def fit_factors(frames: list[Frame]) -> tuple[float, float]:
-    """``kappa`` and ``s`` whose median translation and rotation NEES match chi-square's."""
-    aligned = [f for f in frames if f.from_alignment]
+    """``kappa`` and ``sigma_d`` whose median translation and rotation NEES match chi-square's."""
+    aligned = [f for f in frames if f.terms is not None]
     if not aligned:
         raise SystemExit("error: no calibration frame has an alignment covariance")
-    raw = np.stack([f.raw for f in aligned])
+    photometric = np.stack([f.terms[0] for f in aligned])
+    depth = np.stack([f.terms[1] for f in aligned])
     errors = np.stack([motion_error(f.estimate, f.truth) for f in aligned])
-    translations = np.stack([f.estimate[:3, 3] for f in aligned])
-    along = translations[:, :, None] * translations[:, None, :]
 
     def median_nees(block: np.ndarray, error: np.ndarray) -> float:
         solved = np.linalg.solve(block, error[..., None])[..., 0]
         return float(np.median(np.einsum("ni,ni->n", error, solved))) / 3
 
     best, best_miss = (1.0, 0.0), np.inf
-    for scale_stddev in SCALE_STDDEVS:
+    for disparity_stddev in DISPARITY_STDDEVS:
         for kappa in KAPPAS:
-            translation = kappa * raw[:, :3, :3] + scale_stddev**2 * along
-            rotation = kappa * raw[:, 3:, 3:]
+            covariance = kappa * photometric + disparity_stddev**2 * depth
             miss = sum(
-                np.log(median_nees(block, error) * 3 / CHI2_MEDIAN_3) ** 2
-                for block, error in ((translation, errors[:, :3]), (rotation, errors[:, 3:]))
+                np.log(median_nees(covariance[:, part, part], errors[:, part]) * 3 / CHI2_MEDIAN_3)
+                ** 2
+                for part in (slice(0, 3), slice(3, 6))
             )
             if miss < best_miss:
-                best, best_miss = (float(kappa), float(scale_stddev)), miss
+                best, best_miss = (float(kappa), float(disparity_stddev)), miss
     return best
 
 
@@ -147,14 +158,16 @@ def score(passes: list[DrivePass], covariance_of) -> dict:
     return consistency.to_dict()
 
 
-def plot(path: Path, frames: list[Frame], kappa: float, scale_stddev: float) -> None:
+def plot(path: Path, frames: list[Frame], kappa: float, disparity_stddev: float) -> None:
     """Predicted standard deviation against the actual error, forward and yaw, log-log."""
     from matplotlib.figure import Figure
 
     figure = Figure(figsize=(9, 4), dpi=110)
     for column, (axis, label, unit) in enumerate(((2, "forward z", "m"), (4, "yaw", "rad"))):
         ax = figure.add_subplot(1, 2, column + 1)
-        sigma = np.array([np.sqrt(calibrated(f, kappa, scale_stddev)[axis, axis]) for f in frames])
+        sigma = np.array(
+            [np.sqrt(calibrated(f, kappa, disparity_stddev)[axis, axis]) for f in frames]
+        )
         error = np.array([abs(motion_error(f.estimate, f.truth)[axis]) for f in frames])
         ax.loglog(sigma, np.maximum(error, 1e-9), ".", ms=3, alpha=0.5)
         low, high = sigma.min() * 0.5, sigma.max() * 2
@@ -196,6 +209,12 @@ def main() -> int:
     parser.add_argument("--test", nargs="+", default=["10", "t10b", "t01", "t02"])
     parser.add_argument("--calibration-frames", type=int, default=150)
     parser.add_argument("--frames", type=int, default=300, help="frames of each test drive")
+    parser.add_argument(
+        "--rig-test", nargs="*", default=[name for name, *_ in RIG_TESTS],
+        choices=[name for name, *_ in RIG_TESTS], help="robot-rig drives to score",
+    )  # fmt: skip
+    parser.add_argument("--rig-frames", type=int, default=200, help="frames of each rig drive")
+    parser.add_argument("--rig-data", type=Path, default=ROOT / "runs/covariance_rigs")
     parser.add_argument("--out", type=Path, default=RESULTS / "covariance_consistency")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -203,39 +222,58 @@ def main() -> int:
     checkpoint = args.checkpoint or shipped_checkpoint()
     groups = read_drive_list(args.drives)
     shipped = OdometerConfig()
-    raw_config = dataclasses.replace(shipped, covariance_scale=1.0, covariance_scale_stddev=0.0)
     network_config = dataclasses.replace(shipped, refine_iterations=0, stereo_depth=False)
-    odometer = Odometer.from_checkpoint(checkpoint, config=raw_config)
+    odometer = Odometer.from_checkpoint(checkpoint, config=shipped)
 
     def drive_pass(name: str, frames: int) -> DrivePass:
         render_drive(find_drive(groups, name), args.data, args.poses)
         LOG.info("drive %s", name)
         return run_drive(odometer, KittiSequence(args.data, name), frames)
 
+    def rig_pass(name: str) -> DrivePass:
+        _, rig, profile, seed = next(r for r in RIG_TESTS if r[0] == name)
+        root = args.rig_data / f"{name}_{args.rig_frames}"
+        if not (root / "poses" / "00.txt").is_file():
+            LOG.info("rendering %s into %s", name, root)
+            synthesize(root, "00", args.rig_frames, None, seed, profile=profile, rig=make_rig(rig))
+        LOG.info("drive %s", name)
+        return run_drive(odometer, KittiSequence(root, "00"), args.rig_frames)
+
+    def test_passes() -> dict[str, DrivePass]:
+        passes = {name: drive_pass(name, args.frames) for name in args.test}
+        return passes | {name: rig_pass(name) for name in args.rig_test}
+
     calibration = [drive_pass(name, args.calibration_frames) for name in args.calibrate]
-    kappa, scale_stddev = fit_factors([f for p in calibration for f in p.frames])
-    LOG.info("fitted on %s: kappa %.4g, s %.4g", ", ".join(args.calibrate), kappa, scale_stddev)
-    tests = {name: drive_pass(name, args.frames) for name in args.test}
+    kappa, disparity_stddev = fit_factors([f for p in calibration for f in p.frames])
+    LOG.info(
+        "fitted on %s: kappa %.4g, sigma_d %.4g px",
+        ", ".join(args.calibrate), kappa, disparity_stddev,
+    )  # fmt: skip
+    tests = test_passes()
     odometer.reconfigure(network_config)
-    networks = {name: drive_pass(name, args.frames) for name in args.test}
+    networks = test_passes()
 
     covariances = {
         "the network alone: fixed fallback": None,
         "default odometer: fixed fallback": lambda f: f.fixed,
-        "default odometer: sigma^2 H^-1": lambda f: calibrated(f, 1.0, 0.0),
-        f"default odometer: fitted (kappa {kappa:.3g}, s {scale_stddev:.3g})": (
-            lambda f: calibrated(f, kappa, scale_stddev)
+        "default odometer: photometric sigma^2 H^-1 alone": lambda f: calibrated(f, 1.0, 0.0),
+        f"default odometer: fitted (kappa {kappa:.3g}, sigma_d {disparity_stddev:.3g} px)": (
+            lambda f: calibrated(f, kappa, disparity_stddev)
         ),
         f"default odometer: shipped (kappa {shipped.covariance_scale:g}, "
-        f"s {shipped.covariance_scale_stddev:g})": (
-            lambda f: calibrated(f, shipped.covariance_scale, shipped.covariance_scale_stddev)
+        f"sigma_d {shipped.covariance_disparity_stddev_px:g} px)": (
+            lambda f: calibrated(
+                f, shipped.covariance_scale, shipped.covariance_disparity_stddev_px
+            )
         ),
     }
-    results: dict = {"kappa": kappa, "scale_stddev": scale_stddev, "drives": {}}
+    results: dict = {"kappa": kappa, "disparity_stddev_px": disparity_stddev, "drives": {}}
     rows = []
-    for drive in [*args.test, "all"]:
-        chosen = list(tests.values()) if drive == "all" else [tests[drive]]
-        chosen_network = list(networks.values()) if drive == "all" else [networks[drive]]
+    pools = {"all KITTI-rig tests": args.test, "all rig tests": args.rig_test}
+    for drive in [*args.test, *args.rig_test, *(name for name, d in pools.items() if d)]:
+        names = pools.get(drive, [drive])
+        chosen = [tests[name] for name in names]
+        chosen_network = [networks[name] for name in names]
         results["drives"][drive] = {}
         for name, covariance_of in covariances.items():
             if covariance_of is None:
@@ -251,14 +289,16 @@ def main() -> int:
     machine = f"{cpu_name()}, one torch thread, torch {torch.__version__}"
     table = format_table(header, rows)
     text = (
-        f"Calibrated on {', '.join(args.calibrate)} ({args.calibration_frames} frames each); "
-        f"scored on {', '.join(args.test)} ({args.frames} frames each); {machine}.\n\n{table}\n"
+        f"Calibrated on {', '.join(args.calibrate)} ({args.calibration_frames} frames each, "
+        f"KITTI's rig); scored on {', '.join(args.test)} ({args.frames} frames each) and "
+        f"through other rigs on {', '.join(args.rig_test) or 'none'} ({args.rig_frames} "
+        f"frames each); {machine}.\n\n{table}\n"
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".md").write_text(text)
     args.out.with_suffix(".json").write_text(json.dumps(results, indent=2) + "\n")
     plot(args.out.with_suffix(".png"), [f for p in tests.values() for f in p.frames],
-         shipped.covariance_scale, shipped.covariance_scale_stddev)  # fmt: skip
+         shipped.covariance_scale, shipped.covariance_disparity_stddev_px)  # fmt: skip
     print(text)
     return 0
 

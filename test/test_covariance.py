@@ -61,13 +61,16 @@ def test_alignment_covariance_is_that_of_the_left_perturbation_it_comes_from():
     _assert_close_covariance(_sampled_covariance(np.array(errors)), expected)
 
 
-def test_alignment_covariance_scales_and_adds_the_length_uncertainty_along_the_step():
+def test_alignment_covariance_scales_and_adds_the_depths_term_in_the_same_axes():
     normal_matrix = np.linalg.inv(_random_covariance(1e-3))
+    sensitivity = np.linalg.inv(_random_covariance(1e-2))
     base = alignment_covariance(normal_matrix, 2.0, STEP)
-    scaled = alignment_covariance(normal_matrix, 2.0, STEP, scale=25.0, scale_stddev=0.02)
-    along = np.zeros((6, 6))
-    along[:3, :3] = 0.02**2 * np.outer(STEP[:3, 3], STEP[:3, 3])
-    np.testing.assert_allclose(scaled, 25.0 * base + along, rtol=1e-12, atol=1e-18)
+    both = alignment_covariance(
+        normal_matrix, 2.0, STEP, 25.0, depth_sensitivity=sensitivity, disparity_variance=0.3
+    )
+    inverse = np.linalg.inv(normal_matrix)
+    depth_alone = alignment_covariance(np.linalg.inv(inverse @ sensitivity @ inverse), 0.3, STEP)
+    np.testing.assert_allclose(both, 25.0 * base + depth_alone, rtol=1e-9, atol=1e-18)
 
 
 def test_composed_covariance_is_that_of_the_composed_transform():

@@ -45,8 +45,7 @@ def test_the_step_covariance_is_the_keyframe_alignments_in_the_previous_cameras_
     t_key_prev = _motion(0.3, -0.1, 1.5, 0.02, 0.3, -0.05).numpy()
     t_key_cur = _motion(0.4, -0.1, 2.4, 0.03, 0.45, -0.04).numpy()
     t_prev_cur = np.linalg.inv(t_key_prev) @ t_key_cur
-    step, key = step_from_keyframe(raw, t_key_prev, t_prev_cur, t_key_cur, 0.0)
-    np.testing.assert_allclose(key, raw)
+    step = step_from_keyframe(raw, t_key_prev)
     errors = []
     for sample in rng.multivariate_normal(np.zeros(6), raw, size=20000):
         noisy = t_key_cur.copy()
@@ -60,14 +59,6 @@ def test_the_step_covariance_is_the_keyframe_alignments_in_the_previous_cameras_
         errors.append(np.r_[moved[:3, 3] - t_prev_cur[:3, 3], phi])
     empirical = np.cov(np.array(errors).T)
     np.testing.assert_allclose(empirical, step, atol=0.05 * np.abs(step).max())
-
-
-def test_the_length_uncertainty_follows_each_transforms_own_translation():
-    t_key_prev, t_key_cur = _motion(z=1.0).numpy(), _motion(z=3.0).numpy()
-    t_prev_cur = np.linalg.inv(t_key_prev) @ t_key_cur
-    step, key = step_from_keyframe(np.zeros((6, 6)), t_key_prev, t_prev_cur, t_key_cur, 0.1)
-    assert step[2, 2] == pytest.approx(0.1**2 * 2.0**2)
-    assert key[2, 2] == pytest.approx(0.1**2 * 3.0**2)
 
 
 def _step_all(odometer, frames):

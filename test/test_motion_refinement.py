@@ -8,8 +8,10 @@ import torch
 
 from sganvo_ros.data import KittiSequence
 from sganvo_ros.data.synth import synthesize
+from sganvo_ros.evaluate.consistency import motion_error
 from sganvo_ros.geometry import invert_pose, mat_to_pose_vec, pose_vec_to_mat
 from sganvo_ros.vo import motion_refinement
+from sganvo_ros.vo.covariance import alignment_covariance
 from sganvo_ros.vo.motion_refinement import RefinementConfig, photometric_error, refine_motion
 
 
@@ -71,7 +73,9 @@ def test_a_diverging_refinement_is_reported_and_the_start_kept(pairs, monkeypatc
     """Increments that move the frame out of view: the end cost says so, the start stays."""
     previous, current, depth, k, truth = pairs[0]
     away = pose_vec_to_mat(torch.tensor([50.0, 0.0, 0.0, 0.0, 0.0, 0.0])).double()
-    step = motion_refinement._Step(away, torch.eye(6, dtype=torch.float64), 1e-4)
+    step = motion_refinement._Step(
+        away, torch.eye(6, dtype=torch.float64), 1e-4, torch.zeros(1, 6), torch.zeros(1)
+    )
     monkeypatch.setattr(motion_refinement, "_gauss_newton_step", lambda *args: step)
     result = refine_motion(previous, current, depth, truth, k, RefinementConfig(iterations=2))
     assert not result.kept and result.motion is truth
@@ -102,8 +106,10 @@ def test_zero_iterations_is_the_raw_motion(pairs):
     previous, current, depth, k, truth = pairs[0]
     result = refine_motion(previous, current, depth, truth, k, RefinementConfig(iterations=0))
     assert result.motion is truth and not result.kept
-    assert result.end_cost == result.start_cost == photometric_error(
-        previous, current, depth, truth, k, RefinementConfig()
+    assert (
+        result.end_cost
+        == result.start_cost
+        == photometric_error(previous, current, depth, truth, k, RefinementConfig())
     )
 
 
@@ -177,3 +183,45 @@ def test_recovers_the_motion_under_a_sparse_depth(pairs):
         assert math.isfinite(result.start_cost) and result.kept
         end_t, end_r = _error(result.motion, truth)
         assert end_t < 0.05 and end_r < 2e-3
+
+
+def test_the_depth_sensitivity_predicts_the_spread_a_noisy_disparity_causes(pairs):
+    """Monte Carlo: independent disparity noise of sigma_d px, the whole refinement each time.
+
+    ``S`` is first order in the warp only: it leaves out how the noise changes the Jacobian
+    itself and that Huber bounds an outlier's pull, which the calibrated factor
+    (``covariance_disparity_stddev_px``) absorbs. So it has to be of the right size on
+    every axis, within a factor of 5 (measured 0.3 to 1.3 here), not exact; a wrong power
+    of the depth or a missing ``R`` puts it off by far more.
+    """
+    previous, current, depth, k, truth = pairs[1]
+    config = RefinementConfig(finest_level=0)  # the level the noise is drawn at
+    fx_baseline, sigma_d = float(k[0, 0]) * 0.54, 0.3
+    clean = refine_motion(previous, current, depth, truth, k, config)
+    generator = torch.Generator().manual_seed(2)
+    errors = []
+    for _ in range(40):
+        noise = sigma_d * torch.randn(depth.shape, generator=generator)
+        noisy = fx_baseline / (fx_baseline / depth + noise).clamp_min(0.5)
+        noisy_depth = torch.where(depth < 1e3, noisy, depth)
+        result = refine_motion(previous, current, noisy_depth, clean.motion, k, config)
+        errors.append(motion_error(result.motion.numpy(), clean.motion.numpy()))
+    sampled = np.cov(np.array(errors).T, bias=True)
+    predicted = alignment_covariance(
+        clean.normal_matrix.numpy(),
+        0.0,
+        clean.motion.numpy(),
+        depth_sensitivity=clean.depth_sensitivity.numpy(),
+        disparity_variance=(sigma_d / fx_baseline) ** 2,
+    )
+    ratios = np.diag(sampled) / np.diag(predicted)
+    assert np.all((ratios > 0.2) & (ratios < 5.0)), ratios
+
+
+def test_a_still_camera_has_no_depth_sensitivity(pairs):
+    """Without parallax a point's depth moves nothing: no depth term for a waiting robot."""
+    previous, current, depth, k, truth = pairs[0]
+    still = refine_motion(previous, previous, depth, torch.eye(4), k, RefinementConfig())
+    moving = refine_motion(previous, current, depth, truth, k, RefinementConfig())
+    ratio = still.depth_sensitivity.abs().max() / moving.depth_sensitivity.abs().max()
+    assert float(ratio) < 1e-6

@@ -36,6 +36,7 @@ def estimate(stereo=0.08, photometric=0.03, lost_reason=None) -> OdometryEstimat
         stereo_measured=0.5,
         step_covariance=zeros,
         covariance_source="alignment",
+        step_covariance_terms=(np.eye(6), np.zeros((6, 6))),
         pose_covariance=zeros,
         hidden_reset=False,
         network_t_prev_cur=eye,

@@ -237,21 +237,22 @@ def test_pose_covariance_composes_the_step_covariances_along_the_chain():
 
 
 def test_a_refined_step_carries_the_alignments_covariance_scaled_as_configured():
-    """Kappa sigma^2 H^-1 plus the length uncertainty, and it follows the frame."""
-    raw_config = OdometerConfig(covariance_scale=1.0, covariance_scale_stddev=0.0)
-    raw = _run(Odometer(tiny_model(), raw_config), FRAMES[:5])
-    config = OdometerConfig(covariance_scale=30.0, covariance_scale_stddev=0.03)
+    """Kappa times the photometric term plus sigma_d^2 times the depth's, following the frame."""
+    config = OdometerConfig(covariance_scale=30.0, covariance_disparity_stddev_px=0.7)
     scaled = _run(Odometer(tiny_model(), config), FRAMES[:5])
     aligned = [i for i, e in enumerate(scaled) if e.covariance_source == "alignment"]
     assert len(aligned) >= 3, [e.covariance_source for e in scaled]
     for i in aligned:
-        translation = scaled[i].t_prev_cur[:3, 3]
-        expected = 30.0 * raw[i].step_covariance
-        expected[:3, :3] += 0.03**2 * np.outer(translation, translation)
+        photometric, depth = scaled[i].step_covariance_terms
+        expected = 30.0 * photometric + 0.7**2 * depth
         np.testing.assert_allclose(scaled[i].step_covariance, expected, rtol=1e-9)
         assert np.all(np.linalg.eigvalsh(scaled[i].step_covariance) > 0)
-    first, second = (raw[i].step_covariance for i in aligned[:2])
+        assert np.trace(depth) > 0  # a moving camera: its depth's noise moves the motion
+    first, second = (scaled[i].step_covariance for i in aligned[:2])
     assert not np.allclose(first, second, rtol=1e-3)  # it depends on the images
+    assert all(
+        e.step_covariance_terms is None for e in scaled if e.covariance_source != "alignment"
+    )
 
 
 @pytest.mark.parametrize(

@@ -180,14 +180,18 @@ class NodeSettings:
         **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait", live=True),
     )
     covariance_scale: float = field(
-        default=7.5,
+        default=0.5,
         **_doc(
             "factor on sigma^2 H^-1, the refinement's step covariance", (1e-6, 1e6), live=True
         ),
     )
-    covariance_scale_stddev: float = field(
-        default=0.023,
-        **_doc("relative std-dev of each step's length, added to it", (0.0, 10.0), live=True),
+    covariance_disparity_stddev_px: float = field(
+        default=2.9,
+        **_doc(
+            "stereo disparity noise, px, propagated into the step covariance",
+            (0.0, 100.0),
+            live=True,
+        ),
     )
     step_translation_stddev: float = field(
         default=0.05,
@@ -355,7 +359,7 @@ class NodeSettings:
             keyframe_max_flow_px=self.keyframe_max_flow_px,
             input_fit=self.input_fit,
             covariance_scale=self.covariance_scale,
-            covariance_scale_stddev=self.covariance_scale_stddev,
+            covariance_disparity_stddev_px=self.covariance_disparity_stddev_px,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,

@@ -4,13 +4,19 @@ Why: a filter such as robot_localization's EKF weighs the odometry by the covari
 given, so that covariance has to follow the real error, frame by frame. The refinement's
 Gauss-Newton normal matrix ``H = J^T W J`` says how sharply the photometric cost curves
 around the motion it found: ``sigma^2 H^-1``, with ``sigma^2`` the weighted residual variance,
-is the motion's covariance if every pixel's error were independent. They are not
-(neighbouring pixels share the depth error and the interpolation), and a stereo depth that
-is a few per cent off scales the whole step, which no image residual shows. So the
-covariance adds a relative scale uncertainty along the step, and one factor inflates the
-whole; both are calibrated on training drives (``OdometerConfig.covariance_scale`` and
-``covariance_scale_stddev``; ``bench/covariance_consistency.py`` measures them on held-out
-ones).
+is the motion's covariance if every pixel's error were independent. It is not all: the
+stereo depth under the alignment is noisy, and its noise moves the motion the more, the
+farther the points and the smaller the rig's ``f_x b`` (``dZ = Z^2 dd / (f_x b)``), and only
+where there is parallax (a still camera's depth moves nothing). So a second term propagates
+a disparity noise of ``sigma_d`` px at each pixel through the same alignment,
+``sigma_d^2 / (f_x b)^2 H^-1 S H^-1`` (:attr:`RefinementResult.depth_sensitivity` gives
+``S``). Neither source is independent from pixel to pixel (neighbouring pixels share the
+interpolation and the matcher's block), so both are scaled by factors calibrated on
+training drives of KITTI's rig (``OdometerConfig.covariance_scale`` and
+``covariance_disparity_stddev_px``; ``bench/covariance_consistency.py`` measures them on
+held-out drives and through other rigs). Before this, the depth's part was a relative
+length uncertainty along the step fitted on KITTI's rig alone, which a ZED-like rig with a
+quarter of its ``f_x b`` exceeded eight-fold.
 
 Convention everywhere here: the 6x6 covariance of a transform ``T = (R, t)`` is that of its
 error ``[dt, dphi]``, with the true ``t`` equal to ``t + dt`` and the true ``R`` equal to
@@ -41,34 +47,26 @@ def alignment_covariance(
     residual_variance: float,
     t_prev_cur: np.ndarray,
     scale: float = 1.0,
-    scale_stddev: float = 0.0,
+    depth_sensitivity: np.ndarray | None = None,
+    disparity_variance: float = 0.0,
 ) -> np.ndarray:
     """Return the covariance of a refined step ``t_prev_cur`` ``[4, 4]``.
 
     ``normal_matrix`` is the alignment's ``J^T W J`` of the left perturbation
     ``exp([rho, phi]) T`` (a point moves by ``rho + phi x p``), which shifts the step's
     translation by ``rho - [t]_x phi``: the map below turns its covariance into the
-    convention of this module. ``scale`` multiplies ``sigma^2 H^-1``; ``scale_stddev`` is the
-    relative standard deviation of the step's length along its direction.
+    convention of this module. ``scale`` multiplies ``sigma^2 H^-1``;
+    ``disparity_variance`` is ``(sigma_d / (f_x b))^2`` of the depth's term with
+    ``depth_sensitivity`` ``S`` (both or neither).
     """
     translation = np.asarray(t_prev_cur, dtype=np.float64)[:3, 3]
-    perturbation = residual_variance * np.linalg.inv(np.asarray(normal_matrix, np.float64))
+    inverse = np.linalg.inv(np.asarray(normal_matrix, np.float64))
+    perturbation = scale * residual_variance * inverse
+    if depth_sensitivity is not None:
+        perturbation += disparity_variance * inverse @ depth_sensitivity @ inverse
     to_error = _blocks(np.eye(3), -skew(translation), np.eye(3))
     raw = to_error @ perturbation @ to_error.T
-    return calibrated_covariance(0.5 * (raw + raw.T), translation, scale, scale_stddev)
-
-
-def calibrated_covariance(
-    raw: np.ndarray, translation: np.ndarray, scale: float, scale_stddev: float
-) -> np.ndarray:
-    """``scale`` times a step's raw ``sigma^2 H^-1`` plus its length uncertainty along it.
-
-    The two factors a calibration fits (``bench/covariance_consistency.py``), applied to the
-    covariance of :func:`alignment_covariance` with ``scale`` 1 and ``scale_stddev`` 0.
-    """
-    covariance = scale * np.asarray(raw, dtype=np.float64)
-    covariance[:3, :3] += scale_stddev**2 * np.outer(translation, translation)
-    return covariance
+    return 0.5 * (raw + raw.T)
 
 
 def compose_covariance(

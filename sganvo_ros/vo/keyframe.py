@@ -25,7 +25,6 @@ import numpy as np
 import torch
 
 from sganvo_ros.geometry import backproject
-from sganvo_ros.vo.covariance import calibrated_covariance
 
 FLOW_STRIDE = 4  # the flow is averaged over every 4th pixel of every 4th row: plenty
 
@@ -73,24 +72,14 @@ def mean_flow_px(
     return float(flow.mean())
 
 
-def step_from_keyframe(
-    raw_key_cur: np.ndarray,
-    t_key_prev: np.ndarray,
-    t_prev_cur: np.ndarray,
-    t_key_cur: np.ndarray,
-    scale_stddev: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Return the covariances of ``T_prev_cur`` and of ``T_key_cur`` from one alignment.
+def step_from_keyframe(covariance_key_cur: np.ndarray, t_key_prev: np.ndarray) -> np.ndarray:
+    """Return the covariance of ``T_prev_cur`` from the alignment's of ``T_key_cur``.
 
-    ``raw_key_cur``: the alignment's scaled ``sigma^2 H^-1`` of ``T_key_cur``, in the
-    keyframe's axes. Both get the relative length uncertainty ``scale_stddev`` along their
-    own translation: a stereo scale error stretches every step alike.
+    ``covariance_key_cur`` is in the keyframe's axes; the step's is the same error seen from
+    the previous camera, whose pose in the keyframe counts as known.
     """
     rotation = np.asarray(t_key_prev, dtype=np.float64)[:3, :3].T
     rotate = np.zeros((6, 6))
     rotate[:3, :3] = rotate[3:, 3:] = rotation
-    step = rotate @ raw_key_cur @ rotate.T
-    return (
-        calibrated_covariance(0.5 * (step + step.T), t_prev_cur[:3, 3], 1.0, scale_stddev),
-        calibrated_covariance(raw_key_cur, t_key_cur[:3, 3], 1.0, scale_stddev),
-    )
+    step = rotate @ covariance_key_cur @ rotate.T
+    return 0.5 * (step + step.T)

@@ -116,6 +116,12 @@ class RefinementResult:
     # of a kept refinement is made of (:mod:`sganvo_ros.vo.covariance`). None when no step ran.
     normal_matrix: torch.Tensor | None = None
     residual_variance: float | None = None
+    # At that step, ``S = sum_i (w_i g_i Z_i^2)^2 J_i J_i^T`` [6, 6], ``g_i`` the pixel's
+    # intensity change per metre of its depth ``Z_i``: a disparity error of ``sigma_d`` px at
+    # each pixel, independently, moves the perturbation by ``sigma_d^2 / (f_x b)^2 H^-1 S H^-1``
+    # (``Z = f_x b / d``), which is how the covariance learns what the stereo depth's noise
+    # does to the motion. It vanishes without parallax: a still camera's depth moves nothing.
+    depth_sensitivity: torch.Tensor | None = None
 
 
 def _photometric(
@@ -163,6 +169,13 @@ class _Step:
     update: torch.Tensor  # [4, 4] exp(delta), to apply on the left
     normal_matrix: torch.Tensor  # [6, 6] J^T W J, undamped
     residual_variance: float  # sum(w r^2) / (valid pixels - 6)
+    weighted_jacobian: torch.Tensor  # [N, 6] w_i J_i, for the depth sensitivity
+    depth_jacobian: torch.Tensor  # [N] g_i Z_i^2: d(intensity)/d(depth) times depth squared
+
+    def depth_sensitivity(self) -> torch.Tensor:
+        """``sum_i (w_i g_i Z_i^2)^2 J_i J_i^T`` (:attr:`RefinementResult.depth_sensitivity`)."""
+        scaled = self.weighted_jacobian * self.depth_jacobian[:, None]
+        return scaled.T @ scaled
 
 
 def _gauss_newton_step(
@@ -220,7 +233,11 @@ def _gauss_newton_step(
     if not torch.isfinite(delta).all():
         return None
     variance = float((weight * residual**2).sum()) / (count - 6)
-    return _Step(pose_vec_to_mat(delta), normal_matrix, variance)
+    # A point at depth Z along its ray r moves by R r per metre: its intensity by the
+    # translation columns of J times R r, here times Z^2 (R r = R X / Z, so R X Z).
+    moved = (rotation @ points) * points[2]
+    depth_jacobian = (jacobian[:, :3] * moved.T.double()).sum(dim=1)
+    return _Step(pose_vec_to_mat(delta), normal_matrix, variance, weighted, depth_jacobian)
 
 
 def _level_points(
@@ -316,6 +333,7 @@ def refine_motion(
     )
     normal_matrix = None if last is None else last.normal_matrix
     variance = None if last is None else last.residual_variance
+    sensitivity = None if last is None else last.depth_sensitivity()
     if config.try_still:
         still = torch.eye(4, dtype=estimate.dtype) if still is None else still.to(estimate)
         still_cost, still_residual = _photometric(
@@ -325,8 +343,10 @@ def refine_motion(
             estimate, end_cost, end_residual = still, still_cost, still_residual
     if end_cost < start_cost:
         return RefinementResult(
-            estimate, True, start_cost, end_cost, end_residual, normal_matrix, variance
-        )
+            estimate, True, start_cost, end_cost, end_residual, normal_matrix, variance,
+            sensitivity,
+        )  # fmt: skip
     return RefinementResult(
-        t_prev_cur, False, start_cost, end_cost, start_residual, normal_matrix, variance
-    )
+        t_prev_cur, False, start_cost, end_cost, start_residual, normal_matrix, variance,
+        sensitivity,
+    )  # fmt: skip

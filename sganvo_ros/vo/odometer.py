@@ -57,7 +57,6 @@ from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 from sganvo_ros.vo.alignment_view import AlignmentView, alignment_fit, shrink_disparity
 from sganvo_ros.vo.covariance import (
     alignment_covariance,
-    calibrated_covariance,
     compose_covariance,
 )
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
@@ -96,9 +95,10 @@ class OdometerConfig:
     (the paper's N), 0 never resets, k > 0 resets every k frames.
 
     Covariances (:mod:`sganvo_ros.vo.covariance`): a refined step's comes from the
-    alignment, ``covariance_scale`` times ``sigma^2 H^-1`` plus a relative length
-    uncertainty ``covariance_scale_stddev`` along the step, both calibrated so that the
-    normalised error is about 1 (``bench/covariance_consistency.py``). A step the refinement
+    alignment, ``covariance_scale`` times ``sigma^2 H^-1`` plus what a disparity noise of
+    ``covariance_disparity_stddev_px`` at each pixel of the stereo depth does to the motion,
+    both calibrated so that the normalised error is about 1
+    (``bench/covariance_consistency.py``). A step the refinement
     did not run on or did not keep falls back to a diagonal one: standard deviations
     ``step_translation_stddev`` (m) and ``step_rotation_stddev`` (rad), both multiplied by
     ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given. A
@@ -154,8 +154,8 @@ class OdometerConfig:
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
-    covariance_scale: float = 7.5  # fitted by bench/covariance_consistency.py
-    covariance_scale_stddev: float = 0.023
+    covariance_scale: float = 0.5  # both fitted by bench/covariance_consistency.py
+    covariance_disparity_stddev_px: float = 2.9  # px of the aligned view, an effective noise
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
@@ -189,9 +189,10 @@ class OdometerConfig:
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
-        if not (math.isfinite(self.covariance_scale_stddev) and self.covariance_scale_stddev >= 0):
+        disparity_stddev = self.covariance_disparity_stddev_px
+        if not (math.isfinite(disparity_stddev) and disparity_stddev >= 0):
             raise ValueError(
-                f"covariance_scale_stddev must be >= 0, got {self.covariance_scale_stddev}"
+                f"covariance_disparity_stddev_px must be >= 0, got {disparity_stddev}"
             )
         for name in ("lost_stereo_residual", "lost_photometric_residual"):
             if not getattr(self, name) > 0:
@@ -239,6 +240,10 @@ class OdometryEstimate:
     stereo_measured: float | None  # fraction of pixels stereo matching measured; None = off
     step_covariance: np.ndarray  # [6, 6] of t_prev_cur, previous camera axes
     covariance_source: str  # of step_covariance: first, alignment, fixed (fallback) or lost
+    # An alignment's step_covariance as its two terms, the photometric one at
+    # covariance_scale 1 and the depth's at covariance_disparity_stddev_px 1: the covariance
+    # is linear in both factors, so a calibration refits them from one run. None otherwise.
+    step_covariance_terms: tuple[np.ndarray, np.ndarray] | None
     pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
     hidden_reset: bool  # the reset policy zeroed the recurrent state before this frame
     # The network alone, the paper's method: its own motion, chained, before the refinement.
@@ -390,15 +395,18 @@ class Odometer:
         network_t_prev_cur = np.eye(4) if held else _rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
         depth_m = depth[0, 0].float().cpu().numpy()
+        covariance_terms = None
         if first:
             step_covariance, covariance_source = np.zeros((6, 6)), "first"
         elif lost_reason is not None:
             step_covariance, covariance_source = LOST_VARIANCE * np.eye(6), "lost"
         else:
             key_cur = None if t_key_cur is None else _rigid_float64(t_key_cur)
-            step_covariance, key_covariance, covariance_source = self._step_covariance(
-                t_prev_cur, refinement, residual, key_cur
+            fx_baseline = float(view.intrinsics[0, 0]) * base
+            step_covariance, key_covariance, covariance_terms = self._step_covariance(
+                t_prev_cur, refinement, residual, key_cur, fx_baseline
             )
+            covariance_source = "fixed" if covariance_terms is None else "alignment"
             if key_covariance is None:
                 self._pose_covariance = compose_covariance(
                     self._pose_covariance, self._pose, step_covariance, t_prev_cur
@@ -429,6 +437,7 @@ class Odometer:
             stereo_measured=measured,
             step_covariance=step_covariance,
             covariance_source=covariance_source,
+            step_covariance_terms=covariance_terms,
             pose_covariance=self._pose_covariance.copy(),
             hidden_reset=hidden_reset,
             network_t_prev_cur=network_t_prev_cur,
@@ -616,30 +625,38 @@ class Odometer:
         refinement: RefinementResult | None,
         residual: float | None,
         t_key_cur: np.ndarray | None,
-    ) -> tuple[np.ndarray, np.ndarray | None, str]:
-        """Return the step's covariance, that of ``T_key_cur`` (or None), and their source.
+        fx_baseline: float,
+    ) -> tuple[np.ndarray, np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
+        """Return the step's covariance, that of ``T_key_cur`` (or None), and the step's terms.
 
         The alignment's of a kept refinement (of ``T_key_cur`` when the keyframe carried
-        the frame), else the fixed fallback.
+        the frame; ``fx_baseline`` of the aligned view in px m), else the fixed fallback.
         """
         cfg = self.config
         if refinement is None or not refinement.kept or refinement.normal_matrix is None:
-            return fixed_step_covariance(cfg, residual), None, "fixed"
+            return fixed_step_covariance(cfg, residual), None, None
         aligned = t_prev_cur if t_key_cur is None else t_key_cur
-        raw = alignment_covariance(
-            refinement.normal_matrix.cpu().numpy(),
-            refinement.residual_variance,
+        normal_matrix = refinement.normal_matrix.cpu().numpy()
+        photometric = alignment_covariance(normal_matrix, refinement.residual_variance, aligned)
+        depth = alignment_covariance(
+            normal_matrix,
+            0.0,
             aligned,
-            cfg.covariance_scale,
+            depth_sensitivity=refinement.depth_sensitivity.cpu().numpy(),
+            disparity_variance=1.0 / fx_baseline**2,
         )
-        if t_key_cur is None:
-            step = calibrated_covariance(raw, t_prev_cur[:3, 3], 1.0, cfg.covariance_scale_stddev)
-            return step, None, "alignment"
-        t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
-        step, key = step_from_keyframe(
-            raw, t_key_prev, t_prev_cur, t_key_cur, cfg.covariance_scale_stddev
-        )
-        return step, key, "alignment"
+        if t_key_cur is not None:
+            t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
+            key = (photometric, depth)
+            photometric, depth = (step_from_keyframe(c, t_key_prev) for c in key)
+        step = self._combine(photometric, depth)
+        key_covariance = None if t_key_cur is None else self._combine(*key)
+        return step, key_covariance, (photometric, depth)
+
+    def _combine(self, photometric: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """Return the covariance of its two unit-factor terms under the configured factors."""
+        cfg = self.config
+        return cfg.covariance_scale * photometric + cfg.covariance_disparity_stddev_px**2 * depth
 
     def _check_inputs(self, left, right, intrinsics, stamp_ns, baseline) -> None:
         for name, image in (("left", left), ("right", right)):
