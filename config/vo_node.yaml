@@ -71,6 +71,10 @@
                               # before it, until the mean optical flow from the keyframe passes
                               # this many pixels (at the network's 416 width): a robot that
                               # waits or creeps adds no drift; 0 = always the previous frame
+    refine_depth_noise_px: -1.0 # [live, -1 or >= 0] disparity noise (px) the alignment's
+                              # pixel weights assume: pixels whose depth noise moves their
+                              # residual most pull less; -1 = auto (0.05 on a narrow pair such
+                              # as a ZED, RealSense or OAK-D, off on a wide one); 0 = off
     align_width: 0            # [0..] stereo matching and the motion alignment at this width:
                               # 0 = the network's input (416); wider = the same crop of the
                               # camera image at up to this width (more accurate on big images

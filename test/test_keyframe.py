@@ -85,8 +85,8 @@ def _recording(monkeypatch, keep_keyframe_alignments: bool = True):
     refine = odometer_module.refine_motion
     calls = []
 
-    def recording(previous, current, depth, start, k, config, guesses=(), still=None):
-        result = refine(previous, current, depth, start, k, config, guesses, still)
+    def recording(previous, current, depth, start, k, config, guesses=(), still=None, **kwargs):
+        result = refine(previous, current, depth, start, k, config, guesses, still, **kwargs)
         older = still is not None and not torch.equal(still, torch.eye(4, dtype=still.dtype))
         calls.append(
             {"previous": previous, "start": start, "guesses": list(guesses), "still": still,

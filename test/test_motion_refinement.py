@@ -225,3 +225,31 @@ def test_a_still_camera_has_no_depth_sensitivity(pairs):
     moving = refine_motion(previous, current, depth, truth, k, RefinementConfig())
     ratio = still.depth_sensitivity.abs().max() / moving.depth_sensitivity.abs().max()
     assert float(ratio) < 1e-6
+
+
+def test_depth_noise_weights_leave_the_motion_recovered_and_pull_far_points_less(pairs):
+    """The weights of depth_noise_px: the true motion still comes back, and off changes nothing."""
+    previous, current, depth, k, truth = pairs[2]
+    fx_baseline = float(k[0, 0]) * 0.54
+    start = pose_vec_to_mat(torch.tensor([0.05, 0.0, 0.1, 0.0, 0.01, 0.0])) @ truth
+    weighted = RefinementConfig(depth_noise_px=0.05)
+    result = refine_motion(previous, current, depth, start, k, weighted, fx_baseline=fx_baseline)
+    end_t, end_r = _error(result.motion, truth)
+    assert result.kept and end_t < 0.05 and end_r < 2e-3
+    plain = refine_motion(previous, current, depth, start, k, RefinementConfig())
+    unused = refine_motion(previous, current, depth, start, k, weighted)  # no f_x b: no weights
+    assert torch.equal(plain.motion, unused.motion)
+    # one step: the information the weights take away comes from the far points
+    grey = motion_refinement._grey(previous)
+    source = torch.cat([grey, *motion_refinement._gradients(grey)], dim=1)
+    points, target = motion_refinement._level_points(
+        depth, motion_refinement._grey(current), k, weighted
+    )
+    steps = [
+        motion_refinement._gauss_newton_step(source, target, points, truth, k, weighted, fxb)
+        for fxb in (None, fx_baseline)
+    ]
+    kept = steps[1].weighted_jacobian.abs().sum(1) / steps[0].weighted_jacobian.abs().sum(1)
+    usable = torch.isfinite(kept)
+    far, near = points[2][usable] > 20.0, points[2][usable] < 8.0
+    assert float(kept[usable][far].mean()) < float(kept[usable][near].mean()) <= 1.0

@@ -443,11 +443,12 @@ def _recording_refinement(monkeypatch):
     refine = odometer_module.refine_motion
     calls = []
 
-    def recording(previous, current, depth, start, k, config, guesses, still=None):
+    def recording(previous, current, depth, start, k, config, guesses, still=None, **kwargs):
         calls.append(
-            {"depth": depth.clone(), "start": start, "guesses": list(guesses), "still": still}
-        )
-        return refine(previous, current, depth, start, k, config, guesses, still)
+            {"depth": depth.clone(), "start": start, "guesses": list(guesses), "still": still,
+             "config": config}
+        )  # fmt: skip
+        return refine(previous, current, depth, start, k, config, guesses, still, **kwargs)
 
     monkeypatch.setattr(odometer_module, "refine_motion", recording)
     return calls
@@ -505,3 +506,19 @@ def test_a_wider_alignment_matches_and_aligns_at_the_cameras_width(monkeypatch):
     assert all(bool(torch.isfinite(call["depth"]).all()) for call in calls)  # the network's
     with pytest.raises(ValueError, match="align_width"):
         OdometerConfig(align_width=-1)
+
+
+def test_auto_depth_noise_weights_a_narrow_pair_and_leaves_a_wide_one_alone(monkeypatch):
+    """-1 (the default) follows the rig as ``stereo_matcher: auto`` does; set values stand."""
+    auto = OdometerConfig()
+    assert auto.depth_noise_px(130.0) == 0.0  # KITTI's rig at the network size
+    assert auto.depth_noise_px(30.0) == 0.05  # a ZED's
+    assert OdometerConfig(refine_depth_noise_px=0.2).depth_noise_px(130.0) == 0.2
+    with pytest.raises(ValueError, match="refine_depth_noise_px"):
+        OdometerConfig(refine_depth_noise_px=-0.5)
+    calls = _recording_refinement(monkeypatch)
+    for baseline in (4.0, 0.1):  # fx * b far above and far below 60 px m at the network size
+        odometer = Odometer(tiny_model())
+        for i, (left, right) in enumerate(FRAMES[:2]):
+            odometer.step(left, right, INTRINSICS, START_NS + i * PERIOD_NS, baseline)
+    assert [call["config"].depth_noise_px for call in calls] == [0.0, 0.05]

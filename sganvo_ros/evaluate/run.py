@@ -197,6 +197,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: the odometer's; 0 = always the previous frame)",
     )
     parser.add_argument(
+        "--refine-depth-noise-px",
+        type=float,
+        help="the disparity noise (px) the alignment's pixel weights assume (default: the "
+        "odometer's, -1 = auto: 0.05 on a narrow stereo pair, off on a wide one; 0 = off)",
+    )
+    parser.add_argument(
         "--refine-finest-level",
         type=int_in_range(0),
         help="the last refinement level aligned (default: the odometer's; 0 = full size)",
@@ -227,6 +233,7 @@ def run(args: argparse.Namespace) -> int:
         "refine_iterations": args.refine_iterations,
         "refine_finest_level": args.refine_finest_level,
         "keyframe_max_flow_px": args.keyframe_max_flow_px,
+        "refine_depth_noise_px": args.refine_depth_noise_px,
     }
     refinement = {key: value for key, value in given.items() if value is not None}
     odometer = Odometer.from_checkpoint(

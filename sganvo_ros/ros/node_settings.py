@@ -145,6 +145,14 @@ class NodeSettings:
             live=True,
         ),
     )
+    refine_depth_noise_px: float = field(
+        default=-1.0,
+        **_doc(
+            "disparity noise (px) the alignment's weights assume; 0 = off, -1 = auto",
+            (-1.0, 100.0),
+            live=True,
+        ),
+    )
     align_width: int = field(
         default=0,
         **_doc(
@@ -357,6 +365,7 @@ class NodeSettings:
             refine_on_measured=self.refine_on_measured,
             align_width=self.align_width,
             keyframe_max_flow_px=self.keyframe_max_flow_px,
+            refine_depth_noise_px=self.refine_depth_noise_px,
             input_fit=self.input_fit,
             covariance_scale=self.covariance_scale,
             covariance_disparity_stddev_px=self.covariance_disparity_stddev_px,

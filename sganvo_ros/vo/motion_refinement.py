@@ -51,10 +51,20 @@ class RefinementConfig:
     damping: float = 1e-4  # Levenberg-Marquardt damping, relative to the Hessian diagonal
     converged: float = 1e-5  # stop a level once an increment moves no entry more than this
     try_still: bool = True  # standing still is a candidate too: kept when it explains more
+    # A disparity noise assumed at each pixel (px of the aligned view; 0 = off): a pixel
+    # weighs 1 / (1 + (depth_noise_px h / intensity_noise)^2), h its residual's change per
+    # px of disparity, so points whose depth noise moves the residual more than the image
+    # noise does (far points under parallax, on a narrow stereo pair) pull less.
+    depth_noise_px: float = 0.0
+    intensity_noise: float = 0.01  # residual spread of a tracked frame, images in [0, 1]
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.levels < 1 or not 0 <= self.finest_level < self.levels:
             raise ValueError(f"refinement needs iterations >= 0 and levels >= 1, got {self}")
+        if not (self.depth_noise_px >= 0 and self.intensity_noise > 0):
+            raise ValueError(
+                f"refinement needs depth_noise_px >= 0 and intensity_noise > 0, got {self}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)
@@ -185,6 +195,7 @@ def _gauss_newton_step(
     t_prev_cur: torch.Tensor,
     intrinsics: torch.Tensor,
     config: RefinementConfig,
+    fx_baseline: float | None = None,
 ) -> _Step | None:
     """One damped Gauss-Newton increment ``exp(delta)`` of ``t_prev_cur`` at one level.
 
@@ -225,6 +236,13 @@ def _gauss_newton_step(
     residual = (intensity - target).double()
     weight = torch.clamp(config.huber_delta / residual.abs().clamp_min(1e-12), max=1.0)
     weight = weight * valid
+    # A point at depth Z along its ray r moves by R r per metre: its intensity by the
+    # translation columns of J times R r, here times Z^2 (R r = R X / Z, so R X Z).
+    moved = (rotation @ points) * points[2]
+    depth_jacobian = (jacobian[:, :3] * moved.T.double()).sum(dim=1)
+    if config.depth_noise_px > 0 and fx_baseline is not None:
+        per_px = depth_jacobian * (config.depth_noise_px / (fx_baseline * config.intensity_noise))
+        weight = weight / (1.0 + per_px**2)
     weighted = jacobian * weight[:, None]
     normal_matrix = jacobian.T @ weighted
     gradient = weighted.T @ residual
@@ -233,10 +251,6 @@ def _gauss_newton_step(
     if not torch.isfinite(delta).all():
         return None
     variance = float((weight * residual**2).sum()) / (count - 6)
-    # A point at depth Z along its ray r moves by R r per metre: its intensity by the
-    # translation columns of J times R r, here times Z^2 (R r = R X / Z, so R X Z).
-    moved = (rotation @ points) * points[2]
-    depth_jacobian = (jacobian[:, :3] * moved.T.double()).sum(dim=1)
     return _Step(pose_vec_to_mat(delta), normal_matrix, variance, weighted, depth_jacobian)
 
 
@@ -283,6 +297,7 @@ def refine_motion(
     config: RefinementConfig,
     alternatives: Sequence[torch.Tensor] = (),
     still: torch.Tensor | None = None,
+    fx_baseline: float | None = None,
 ) -> RefinementResult:
     """Refine ``t_prev_cur`` ``[4, 4]``: the motion to use, whether refined, and its costs.
 
@@ -294,6 +309,8 @@ def refine_motion(
     kept only when it explains the images better than ``t_prev_cur`` itself. ``still``: the
     ``[4, 4]`` that means "no motion" for ``try_still`` (the identity, unless ``previous`` is
     an older image than the last frame's: then the last frame's pose in it).
+    ``fx_baseline``: the stereo rig's ``f_x b`` at this size (px m), which
+    ``config.depth_noise_px`` needs; without it the pixels weigh by the image alone.
     ``previous``/``current``: ``[1, 3, H, W]`` in [0, 1]; ``depth``: ``[1, 1, H, W]`` metres
     of the current frame, ``inf`` at pixels to leave out of the alignment; ``intrinsics``:
     ``[3, 3]`` at that size.
@@ -320,7 +337,9 @@ def refine_motion(
         k_level = scale_intrinsics(intrinsics, scale, scale)
         points, target = _level_points(depths[level], targets[level], k_level, config)
         for _ in range(config.iterations):
-            step = _gauss_newton_step(sources[level], target, points, estimate, k_level, config)
+            step = _gauss_newton_step(
+                sources[level], target, points, estimate, k_level, config, fx_baseline
+            )
             if step is None:
                 break
             last = step

@@ -72,6 +72,7 @@ from sganvo_ros.vo.stereo_depth import (
 
 LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
 MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
+AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
 
 
 class OdometerInputError(ValueError):
@@ -120,7 +121,12 @@ class OdometerConfig:
     accurate on large images and narrow pairs, and slower). ``keyframe_max_flow_px``: align
     each frame against a keyframe, not the frame before it, until the mean optical flow from
     the keyframe passes this many pixels at the network's width (:mod:`sganvo_ros.vo.keyframe`;
-    0 = always the previous frame).
+    0 = always the previous frame). ``refine_depth_noise_px``: the disparity noise (px of the
+    aligned view) the alignment's weights assume, so pixels whose depth noise moves their
+    residual most pull less (:class:`~sganvo_ros.vo.motion_refinement.RefinementConfig`;
+    0 = off; -1 = auto, the default: ``AUTO_DEPTH_NOISE_PX`` on a narrow pair, where it
+    helps, and off on a wide one such as KITTI's, where it costs a little;
+    ``docs/odometer_accuracy.md``).
 
     ``input_fit``: how an image of another shape reaches the network size, ``crop`` (the
     centred band of the network's aspect, then a resize: square pixels stay square) or
@@ -147,6 +153,7 @@ class OdometerConfig:
     refine_on_measured: bool = True
     align_width: int = 0
     keyframe_max_flow_px: float = 2.0
+    refine_depth_noise_px: float = -1.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
     input_fit: str = "crop"
@@ -171,6 +178,11 @@ class OdometerConfig:
             raise ValueError(
                 f"keyframe_max_flow_px must be 0 (off) or a flow in px, got "
                 f"{self.keyframe_max_flow_px!r}"
+            )
+        if not (self.refine_depth_noise_px == -1 or self.refine_depth_noise_px >= 0):
+            raise ValueError(
+                "refine_depth_noise_px must be -1 (auto), 0 (off) or a disparity noise in px, "
+                f"got {self.refine_depth_noise_px!r}"
             )
         if not isinstance(self.align_width, int) or self.align_width < 0:
             raise ValueError(f"align_width must be 0 or a width in px, got {self.align_width!r}")
@@ -206,6 +218,16 @@ class OdometerConfig:
             levels=self.refine_levels,
             finest_level=self.refine_finest_level,
         )
+
+    def depth_noise_px(self, fx_baseline_px: float) -> float:
+        """Return the alignment's ``depth_noise_px`` for a rig of this ``fx * baseline``.
+
+        ``auto`` (-1): ``AUTO_DEPTH_NOISE_PX`` on a narrow pair, the one ``auto`` matching
+        gives semi-global matching (network px, m), and none on a wide one.
+        """
+        if self.refine_depth_noise_px >= 0:
+            return self.refine_depth_noise_px
+        return AUTO_DEPTH_NOISE_PX if auto_matcher(fx_baseline_px) != "block" else 0.0
 
     def stereo(self, fx_baseline_px: float) -> StereoDepthConfig:
         """Return the matcher's settings for a rig of this ``fx * baseline`` (network px, m)."""
@@ -381,7 +403,7 @@ class Odometer:
                     view, disparity, measured_px, measured, base
                 )
                 refinement, motion, t_key_cur = self._align(
-                    view, alignment_depth, motion, residual
+                    view, alignment_depth, motion, residual, float(view.intrinsics[0, 0]) * base
                 )
         self._check_finite(stamp_ns, motion, out.t_prev_cur[0], depth, out.depth)
         lost_reason = self._lost_reason(residual, refinement)
@@ -566,15 +588,22 @@ class Odometer:
         depth: torch.Tensor,
         start: torch.Tensor,
         stereo: float | None,
+        fx_baseline: float,
     ) -> tuple[RefinementResult, torch.Tensor, torch.Tensor | None]:
         """Refine the network's motion ``start``: against the keyframe, else the last frame.
+
+        ``fx_baseline``: the rig's ``f_x b`` in the view's pixels, for the depth-noise weights.
 
         Returns the alignment, the frame's motion ``T_prev_cur`` and ``T_key_cur`` (None when
         the keyframe did not carry the frame: then this frame becomes the next keyframe).
         The keyframe's alignment counts only when it is kept and not lost; otherwise the
         frame is aligned to the previous one, as without keyframes.
         """
-        config = replace(self.refinement, levels=self.refinement.levels + view.extra_levels)
+        config = replace(
+            self.refinement,
+            levels=self.refinement.levels + view.extra_levels,
+            depth_noise_px=self.config.depth_noise_px(fx_baseline / view.scale),
+        )
         last = self._last_motion if self.config.try_last_motion else None
         keyframe = self._keyframe
         if keyframe is not None and keyframe.image.shape == view.image.shape:
@@ -589,6 +618,7 @@ class Odometer:
                 config,
                 guesses[1:],
                 still=t_key_prev,
+                fx_baseline=fx_baseline,
             )
             if result.kept and self._lost_reason(stereo, result) is None:
                 return result, torch.linalg.inv(t_key_prev) @ result.motion, result.motion
@@ -602,6 +632,7 @@ class Odometer:
             view.intrinsics,
             config,
             [] if last is None else [last],
+            fx_baseline=fx_baseline,
         )
         return result, result.motion, None
 
