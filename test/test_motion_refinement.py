@@ -74,8 +74,9 @@ def test_a_diverging_refinement_is_reported_and_the_start_kept(pairs, monkeypatc
     previous, current, depth, k, truth = pairs[0]
     away = pose_vec_to_mat(torch.tensor([50.0, 0.0, 0.0, 0.0, 0.0, 0.0])).double()
     step = motion_refinement._Step(
-        away, torch.eye(6, dtype=torch.float64), 1e-4, torch.zeros(1, 6), torch.zeros(1)
-    )
+        away, torch.eye(6, dtype=torch.float64), 1e-4,
+        torch.zeros(1, 6), torch.zeros(1), torch.eye(3), torch.ones(3, 1),
+    )  # fmt: skip
     monkeypatch.setattr(motion_refinement, "_gauss_newton_step", lambda *args: step)
     result = refine_motion(previous, current, depth, truth, k, RefinementConfig(iterations=2))
     assert not result.kept and result.motion is truth
@@ -249,7 +250,7 @@ def test_depth_noise_weights_leave_the_motion_recovered_and_pull_far_points_less
         motion_refinement._gauss_newton_step(source, target, points, truth, k, weighted, fxb)
         for fxb in (None, fx_baseline)
     ]
-    kept = steps[1].weighted_jacobian.abs().sum(1) / steps[0].weighted_jacobian.abs().sum(1)
+    kept = steps[1].weight / steps[0].weight
     usable = torch.isfinite(kept)
     far, near = points[2][usable] > 20.0, points[2][usable] < 8.0
     assert float(kept[usable][far].mean()) < float(kept[usable][near].mean()) <= 1.0

@@ -179,13 +179,29 @@ class _Step:
     update: torch.Tensor  # [4, 4] exp(delta), to apply on the left
     normal_matrix: torch.Tensor  # [6, 6] J^T W J, undamped
     residual_variance: float  # sum(w r^2) / (valid pixels - 6)
-    weighted_jacobian: torch.Tensor  # [N, 6] w_i J_i, for the depth sensitivity
-    depth_jacobian: torch.Tensor  # [N] g_i Z_i^2: d(intensity)/d(depth) times depth squared
+    # What the depth sensitivity is made of, kept so that only the last step computes it:
+    jacobian: torch.Tensor  # [N, 6] J_i
+    weight: torch.Tensor  # [N] w_i
+    rotation: torch.Tensor  # [3, 3] of the motion the step linearised at
+    points: torch.Tensor  # [3, N] the level's back-projected pixels
 
     def depth_sensitivity(self) -> torch.Tensor:
         """``sum_i (w_i g_i Z_i^2)^2 J_i J_i^T`` (:attr:`RefinementResult.depth_sensitivity`)."""
-        scaled = self.weighted_jacobian * self.depth_jacobian[:, None]
+        depth_jacobian = _depth_jacobian(self.jacobian, self.rotation, self.points)
+        scaled = self.jacobian * (self.weight * depth_jacobian)[:, None]
         return scaled.T @ scaled
+
+
+def _depth_jacobian(
+    jacobian: torch.Tensor, rotation: torch.Tensor, points: torch.Tensor
+) -> torch.Tensor:
+    """``[N]`` ``g_i Z_i^2``: each pixel's intensity change per metre of its depth, times Z^2.
+
+    A point at depth Z along its ray r moves by R r per metre: its intensity by the
+    translation columns of J times R r, here times Z^2 (R r = R X / Z, so R X Z).
+    """
+    moved = (rotation @ points) * points[2]
+    return (jacobian[:, :3] * moved.T.double()).sum(dim=1)
 
 
 def _gauss_newton_step(
@@ -236,12 +252,10 @@ def _gauss_newton_step(
     residual = (intensity - target).double()
     weight = torch.clamp(config.huber_delta / residual.abs().clamp_min(1e-12), max=1.0)
     weight = weight * valid
-    # A point at depth Z along its ray r moves by R r per metre: its intensity by the
-    # translation columns of J times R r, here times Z^2 (R r = R X / Z, so R X Z).
-    moved = (rotation @ points) * points[2]
-    depth_jacobian = (jacobian[:, :3] * moved.T.double()).sum(dim=1)
     if config.depth_noise_px > 0 and fx_baseline is not None:
-        per_px = depth_jacobian * (config.depth_noise_px / (fx_baseline * config.intensity_noise))
+        per_px = _depth_jacobian(jacobian, rotation, points) * (
+            config.depth_noise_px / (fx_baseline * config.intensity_noise)
+        )
         weight = weight / (1.0 + per_px**2)
     weighted = jacobian * weight[:, None]
     normal_matrix = jacobian.T @ weighted
@@ -251,7 +265,8 @@ def _gauss_newton_step(
     if not torch.isfinite(delta).all():
         return None
     variance = float((weight * residual**2).sum()) / (count - 6)
-    return _Step(pose_vec_to_mat(delta), normal_matrix, variance, weighted, depth_jacobian)
+    update = pose_vec_to_mat(delta)
+    return _Step(update, normal_matrix, variance, jacobian, weight, rotation, points)
 
 
 def _level_points(
