@@ -54,6 +54,7 @@ from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.evaluate.consistency import CovarianceConsistency, motion_error
 from sganvo_ros.evaluate.table import format_table
+from sganvo_ros.vo.covariance import calibrated_covariance
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig, fixed_step_covariance
 
 LOG = logging.getLogger("covariance_consistency")
@@ -117,8 +118,7 @@ def calibrated(frame: Frame, kappa: float, disparity_stddev: float) -> np.ndarra
     """Return the covariance the odometer reports for this frame with these factors."""
     if frame.terms is None:
         return frame.fixed
-    photometric, depth = frame.terms
-    return kappa * photometric + disparity_stddev**2 * depth
+    return calibrated_covariance(*frame.terms, kappa, disparity_stddev)
 
 
 def fit_factors(frames: list[Frame]) -> tuple[float, float]:
@@ -137,7 +137,7 @@ def fit_factors(frames: list[Frame]) -> tuple[float, float]:
     best, best_miss = (1.0, 0.0), np.inf
     for disparity_stddev in DISPARITY_STDDEVS:
         for kappa in KAPPAS:
-            covariance = kappa * photometric + disparity_stddev**2 * depth
+            covariance = calibrated_covariance(photometric, depth, kappa, disparity_stddev)
             miss = sum(
                 np.log(median_nees(covariance[:, part, part], errors[:, part]) * 3 / CHI2_MEDIAN_3)
                 ** 2

@@ -69,6 +69,18 @@ def alignment_covariance(
     return 0.5 * (raw + raw.T)
 
 
+def calibrated_covariance(
+    photometric: np.ndarray, depth: np.ndarray, scale: float, disparity_stddev_px: float
+) -> np.ndarray:
+    """Return the step covariance from its two unit-factor terms under calibrated factors.
+
+    ``photometric`` is :func:`alignment_covariance` with ``scale`` 1, ``depth`` its depth
+    term alone at 1 px; the odometer and the calibration (``bench/covariance_consistency.py``)
+    both combine them here.
+    """
+    return scale * photometric + disparity_stddev_px**2 * depth
+
+
 def compose_covariance(
     covariance_ab: np.ndarray, t_a_b: np.ndarray, covariance_bc: np.ndarray, t_b_c: np.ndarray
 ) -> np.ndarray:

@@ -57,6 +57,7 @@ from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 from sganvo_ros.vo.alignment_view import AlignmentView, alignment_fit, shrink_disparity
 from sganvo_ros.vo.covariance import (
     alignment_covariance,
+    calibrated_covariance,
     compose_covariance,
 )
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
@@ -388,6 +389,7 @@ class Odometer:
             view = self._wider_view(fit, left, right, intrinsics) or AlignmentView(
                 left_small, right_small, left_t, k_net, 1.0
             )
+            fx_baseline = float(view.intrinsics[0, 0]) * base  # the aligned view's px m
             if right_small is not None and self.config.stereo_depth:
                 self._prepare_stereo_fusion(float(k_net[0, 0]) * base, view.scale)
                 measured_px = self.stereo_fusion.measure(view.left, view.right)
@@ -403,7 +405,7 @@ class Odometer:
                     view, disparity, measured_px, measured, base
                 )
                 refinement, motion, t_key_cur = self._align(
-                    view, alignment_depth, motion, residual, float(view.intrinsics[0, 0]) * base
+                    view, alignment_depth, motion, residual, fx_baseline
                 )
         self._check_finite(stamp_ns, motion, out.t_prev_cur[0], depth, out.depth)
         lost_reason = self._lost_reason(residual, refinement)
@@ -424,7 +426,6 @@ class Odometer:
             step_covariance, covariance_source = LOST_VARIANCE * np.eye(6), "lost"
         else:
             key_cur = None if t_key_cur is None else _rigid_float64(t_key_cur)
-            fx_baseline = float(view.intrinsics[0, 0]) * base
             step_covariance, key_covariance, covariance_terms = self._step_covariance(
                 t_prev_cur, refinement, residual, key_cur, fx_baseline
             )
@@ -680,14 +681,10 @@ class Odometer:
             t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
             key = (photometric, depth)
             photometric, depth = (step_from_keyframe(c, t_key_prev) for c in key)
-        step = self._combine(photometric, depth)
-        key_covariance = None if t_key_cur is None else self._combine(*key)
+        factors = (cfg.covariance_scale, cfg.covariance_disparity_stddev_px)
+        step = calibrated_covariance(photometric, depth, *factors)
+        key_covariance = None if t_key_cur is None else calibrated_covariance(*key, *factors)
         return step, key_covariance, (photometric, depth)
-
-    def _combine(self, photometric: np.ndarray, depth: np.ndarray) -> np.ndarray:
-        """Return the covariance of its two unit-factor terms under the configured factors."""
-        cfg = self.config
-        return cfg.covariance_scale * photometric + cfg.covariance_disparity_stddev_px**2 * depth
 
     def _check_inputs(self, left, right, intrinsics, stamp_ns, baseline) -> None:
         for name, image in (("left", left), ("right", right)):
