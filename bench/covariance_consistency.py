@@ -9,19 +9,23 @@ covariance (:mod:`sganvo_ros.evaluate.consistency`):
    covariance is ``kappa sigma^2 H^-1`` plus the depth's term of a disparity noise of
    ``sigma_d`` px (:mod:`sganvo_ros.vo.covariance`); ``kappa`` and ``sigma_d`` are fitted so
    that the median NEES of the translation and of the rotation part each equal the
-   chi-square median of 3 degrees of freedom. The median, not the
-   likelihood: the errors have heavy tails (a sharp corner where the alignment settles in the
-   wrong minimum), and a Gaussian fit lets those few frames inflate every other frame's
+   chi-square median of 3 degrees of freedom; then the decorrelation (the share of each
+   axis's own variance added independently) so that the median NEES of all six axes together
+   equals chi-square's median of 6. The two parts alone cannot see how far the alignment
+   over-trusts some combinations of axes (the pitch with the vertical motion, the yaw with
+   the sideways one): there the parts were right and the whole too sure. The median, not the
+   likelihood: the errors have heavy tails (a sharp corner where the alignment settles in
+   the wrong minimum), and a Gaussian fit lets those few frames inflate every other frame's
    covariance (maximum likelihood gave kappa 178 and a held-out NEES of 0.2 on the drives
    without such corners).
-2. **Consistency**, on the held-out test drives (``--test``) and on drives through robot
-   stereo rigs that no calibration saw (``--rig-test``, rendered here with seeds of their
-   own: a ZED-, a RealSense- and an OAK-D-like camera, and a ZED on a robot that waits, then
-   creeps), one row per covariance: the network alone (the paper's method, no refinement
-   and no fusion) with the fixed fallback, which is all it has; the default odometer with
-   the fixed fallback (what the node published before), with the photometric term alone
-   (``sigma^2 H^-1``), with the factors fitted in step 1, and with the factors
-   ``OdometerConfig`` ships.
+2. **Consistency**, on the held-out test drives (``--test``) and on drives through robot stereo
+   rigs that no calibration saw (``--rig-test``, rendered here with seeds of their own: a
+   ZED-, a RealSense- and an OAK-D-like camera, and a ZED and KITTI's rig on a robot that
+   waits, then creeps), one row per covariance: the network alone (the paper's method, no
+   refinement and no fusion) with the fixed fallback, which is all it has; the default
+   odometer with the fixed fallback (what the node published before), with the photometric
+   term alone (``sigma^2 H^-1``), with the shipped factors but no decorrelation, with the
+   factors fitted in step 1, and with the factors ``OdometerConfig`` ships.
 
 Every row scores the same frames: a frame without an alignment covariance (the refinement
 was not kept) carries the fixed fallback in every row of the odometer, as the odometer does.
@@ -62,14 +66,16 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 KAPPAS = np.logspace(-2.0, 3.0, 101)
 DISPARITY_STDDEVS = np.linspace(0.0, 5.0, 101)  # px
+DECORRELATIONS = np.linspace(0.0, 0.5, 101)
 # (name, sganvo-synth --rig, --profile, seed): rigs no calibration drive was filmed through
 RIG_TESTS = (
     ("zed", "zed", "random", 5200),
     ("d435", "realsense_d435", "random", 5201),
     ("oak_d", "oak_d", "random", 5202),
     ("slow_start_zed", "zed", "slow_start", 5203),
+    ("slow_start_kitti", "kitti", "slow_start", 5204),
 )
-CHI2_MEDIAN_3 = 2.365973884375338  # the median of chi-square with 3 degrees of freedom
+CHI2_MEDIAN = {3: 2.365973884375338, 6: 5.348120627447122}  # chi-square's, by degrees of freedom
 
 
 @dataclass
@@ -114,15 +120,52 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
     return result
 
 
-def calibrated(frame: Frame, kappa: float, disparity_stddev: float) -> np.ndarray:
+@dataclass(frozen=True)
+class Factors:
+    """The covariance's calibrated factors (``OdometerConfig.covariance_*``)."""
+
+    scale: float
+    disparity_stddev_px: float
+    decorrelation: float
+
+    @classmethod
+    def shipped(cls, config: OdometerConfig) -> Factors:
+        return cls(
+            config.covariance_scale,
+            config.covariance_disparity_stddev_px,
+            config.covariance_decorrelation,
+        )
+
+    def label(self) -> str:
+        return (
+            f"kappa {self.scale:.3g}, sigma_d {self.disparity_stddev_px:.3g} px, "
+            f"decorrelation {self.decorrelation:.3g}"
+        )
+
+
+def calibrated(frame: Frame, factors: Factors) -> np.ndarray:
     """Return the covariance the odometer reports for this frame with these factors."""
     if frame.terms is None:
         return frame.fixed
-    return calibrated_covariance(*frame.terms, kappa, disparity_stddev)
+    return calibrated_covariance(
+        *frame.terms, factors.scale, factors.disparity_stddev_px, factors.decorrelation
+    )
 
 
-def fit_factors(frames: list[Frame]) -> tuple[float, float]:
-    """``kappa`` and ``sigma_d`` whose median translation and rotation NEES match chi-square's."""
+def _chi2_miss(covariance: np.ndarray, errors: np.ndarray, part: slice) -> float:
+    """Squared log ratio of the median NEES over ``part`` to chi-square's median."""
+    error = errors[:, part]
+    solved = np.linalg.solve(covariance[:, part, part], error[..., None])[..., 0]
+    median = float(np.median(np.einsum("ni,ni->n", error, solved)))
+    return np.log(median / CHI2_MEDIAN[part.stop - part.start]) ** 2
+
+
+def fit_factors(frames: list[Frame]) -> Factors:
+    """Fit the factors on the calibration frames, a step at a time.
+
+    ``kappa`` and ``sigma_d`` whose median translation and rotation NEES match chi-square's,
+    then the decorrelation whose median NEES of all six axes does.
+    """
     aligned = [f for f in frames if f.terms is not None]
     if not aligned:
         raise SystemExit("error: no calibration frame has an alignment covariance")
@@ -130,22 +173,20 @@ def fit_factors(frames: list[Frame]) -> tuple[float, float]:
     depth = np.stack([f.terms[1] for f in aligned])
     errors = np.stack([motion_error(f.estimate, f.truth) for f in aligned])
 
-    def median_nees(block: np.ndarray, error: np.ndarray) -> float:
-        solved = np.linalg.solve(block, error[..., None])[..., 0]
-        return float(np.median(np.einsum("ni,ni->n", error, solved))) / 3
-
     best, best_miss = (1.0, 0.0), np.inf
     for disparity_stddev in DISPARITY_STDDEVS:
         for kappa in KAPPAS:
             covariance = calibrated_covariance(photometric, depth, kappa, disparity_stddev)
             miss = sum(
-                np.log(median_nees(covariance[:, part, part], errors[:, part]) * 3 / CHI2_MEDIAN_3)
-                ** 2
-                for part in (slice(0, 3), slice(3, 6))
+                _chi2_miss(covariance, errors, part) for part in (slice(0, 3), slice(3, 6))
             )
             if miss < best_miss:
                 best, best_miss = (float(kappa), float(disparity_stddev)), miss
-    return best
+    misses = [
+        _chi2_miss(calibrated_covariance(photometric, depth, *best, share), errors, slice(0, 6))
+        for share in DECORRELATIONS
+    ]
+    return Factors(*best, float(DECORRELATIONS[int(np.argmin(misses))]))
 
 
 def score(passes: list[DrivePass], covariance_of) -> dict:
@@ -158,7 +199,7 @@ def score(passes: list[DrivePass], covariance_of) -> dict:
     return consistency.to_dict()
 
 
-def plot(path: Path, frames: list[Frame], kappa: float, disparity_stddev: float) -> None:
+def plot(path: Path, frames: list[Frame], factors: Factors) -> None:
     """Predicted standard deviation against the actual error, forward and yaw, log-log."""
     from matplotlib.figure import Figure
 
@@ -166,7 +207,7 @@ def plot(path: Path, frames: list[Frame], kappa: float, disparity_stddev: float)
     for column, (axis, label, unit) in enumerate(((2, "forward z", "m"), (4, "yaw", "rad"))):
         ax = figure.add_subplot(1, 2, column + 1)
         sigma = np.array(
-            [np.sqrt(calibrated(f, kappa, disparity_stddev)[axis, axis]) for f in frames]
+            [np.sqrt(calibrated(f, factors)[axis, axis]) for f in frames]
         )
         error = np.array([abs(motion_error(f.estimate, f.truth)[axis]) for f in frames])
         ax.loglog(sigma, np.maximum(error, 1e-9), ".", ms=3, alpha=0.5)
@@ -244,32 +285,36 @@ def main() -> int:
         return passes | {name: rig_pass(name) for name in args.rig_test}
 
     calibration = [drive_pass(name, args.calibration_frames) for name in args.calibrate]
-    kappa, disparity_stddev = fit_factors([f for p in calibration for f in p.frames])
-    LOG.info(
-        "fitted on %s: kappa %.4g, sigma_d %.4g px",
-        ", ".join(args.calibrate), kappa, disparity_stddev,
-    )  # fmt: skip
+    fitted = fit_factors([f for p in calibration for f in p.frames])
+    LOG.info("fitted on %s: %s", ", ".join(args.calibrate), fitted.label())
     tests = test_passes()
     odometer.reconfigure(network_config)
     networks = test_passes()
 
+    shipped_factors = Factors.shipped(shipped)
+    correlated = dataclasses.replace(shipped_factors, decorrelation=0.0)
     covariances = {
         "the network alone: fixed fallback": None,
         "default odometer: fixed fallback": lambda f: f.fixed,
-        "default odometer: photometric sigma^2 H^-1 alone": lambda f: calibrated(f, 1.0, 0.0),
-        f"default odometer: fitted (kappa {kappa:.3g}, sigma_d {disparity_stddev:.3g} px)": (
-            lambda f: calibrated(f, kappa, disparity_stddev)
+        "default odometer: photometric sigma^2 H^-1 alone": (
+            lambda f: calibrated(f, Factors(1.0, 0.0, 0.0))
         ),
-        f"default odometer: shipped (kappa {shipped.covariance_scale:g}, "
-        f"sigma_d {shipped.covariance_disparity_stddev_px:g} px)": (
-            lambda f: calibrated(
-                f, shipped.covariance_scale, shipped.covariance_disparity_stddev_px
-            )
+        f"default odometer: shipped without decorrelation ({correlated.label()})": (
+            lambda f: calibrated(f, correlated)
+        ),
+        f"default odometer: fitted ({fitted.label()})": lambda f: calibrated(f, fitted),
+        f"default odometer: shipped ({shipped_factors.label()})": (
+            lambda f: calibrated(f, shipped_factors)
         ),
     }
-    results: dict = {"kappa": kappa, "disparity_stddev_px": disparity_stddev, "drives": {}}
+    results: dict = {"fitted": dataclasses.asdict(fitted), "drives": {}}
     rows = []
-    pools = {"all KITTI-rig tests": args.test, "all rig tests": args.rig_test}
+    slow = {name for name, _, profile, _ in RIG_TESTS if profile == "slow_start"}
+    pools = {
+        "all KITTI-rig tests": args.test,
+        "robot rigs at speed": [name for name in args.rig_test if name not in slow],
+        "slow starts": [name for name in args.rig_test if name in slow],
+    }
     for drive in [*args.test, *args.rig_test, *(name for name, d in pools.items() if d)]:
         names = pools.get(drive, [drive])
         chosen = [tests[name] for name in names]
@@ -297,8 +342,11 @@ def main() -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".md").write_text(text)
     args.out.with_suffix(".json").write_text(json.dumps(results, indent=2) + "\n")
-    plot(args.out.with_suffix(".png"), [f for p in tests.values() for f in p.frames],
-         shipped.covariance_scale, shipped.covariance_disparity_stddev_px)  # fmt: skip
+    plot(
+        args.out.with_suffix(".png"),
+        [f for p in tests.values() for f in p.frames],
+        shipped_factors,
+    )
     print(text)
     return 0
 

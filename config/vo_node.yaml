@@ -93,13 +93,16 @@
     # sigma^2 H^-1 times covariance_scale, plus what a disparity noise of
     # covariance_disparity_stddev_px at each pixel of the stereo depth does to the motion
     # (sigma_d^2 / (fx b)^2 H^-1 S H^-1: it grows as the rig's fx x baseline shrinks and
-    # vanishes for a still camera); both were fitted on KITTI's rig so that the normalised
-    # error (NEES) is about 1, and hold through other rigs (bench/covariance_consistency.py). Published on the base: the pose's in odom, the
+    # vanishes for a still camera), plus covariance_decorrelation times each axis's own
+    # variance (it caps the correlations between axes at 1 / (1 + that)); all three were
+    # fitted on KITTI's rig so that the normalised error (NEES) is about 1, and hold through
+    # other rigs (bench/covariance_consistency.py). Published on the base: the pose's in odom, the
     # twist's in base_frame (REP-105). A frame without a kept refinement falls back to the
     # fixed deviations below, multiplied by max(1, stereo residual / stereo_residual_reference)
     # (the mean |I_left - I_right warped|, intensities in [0, 1]).
     covariance_scale: 0.5                # [1e-6, 1e6]
     covariance_disparity_stddev_px: 2.9  # [0, 100]
+    covariance_decorrelation: 0.06       # [0, 10]
     step_translation_stddev: 0.05   # [1e-6, 100] m per frame, fallback
     step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame, fallback
     stereo_residual_reference: 0.1  # [1e-6, 1]

@@ -9,6 +9,7 @@ from sganvo_ros.evaluate.consistency import CHI2_95, CovarianceConsistency, moti
 from sganvo_ros.ros.conversion import FORWARD_OPTICAL_ROTATION
 from sganvo_ros.vo.covariance import (
     alignment_covariance,
+    calibrated_covariance,
     compose_covariance,
     conjugate_covariance,
     skew,
@@ -71,6 +72,29 @@ def test_alignment_covariance_scales_and_adds_the_depths_term_in_the_same_axes()
     inverse = np.linalg.inv(normal_matrix)
     depth_alone = alignment_covariance(np.linalg.inv(inverse @ sensitivity @ inverse), 0.3, STEP)
     np.testing.assert_allclose(both, 25.0 * base + depth_alone, rtol=1e-9, atol=1e-18)
+
+
+def test_decorrelation_adds_each_axis_its_own_share_and_caps_the_correlations():
+    """A nearly degenerate pair of axes (a ridge) keeps its variances but not its certainty."""
+    ridge = np.eye(6) * 1e-4
+    ridge[0, 4] = ridge[4, 0] = 0.99999e-4  # tx and ry almost the same motion
+    photometric, depth = ridge, _random_covariance(1e-6)
+    plain = calibrated_covariance(photometric, depth, 2.0, 0.5)
+    np.testing.assert_allclose(plain, 2.0 * photometric + 0.25 * depth, rtol=1e-12)
+    decorrelated = calibrated_covariance(photometric, depth, 2.0, 0.5, decorrelation=0.1)
+    off_diagonal = ~np.eye(6, dtype=bool)
+    np.testing.assert_allclose(decorrelated[off_diagonal], plain[off_diagonal], rtol=1e-12)
+    np.testing.assert_allclose(np.diag(decorrelated), 1.1 * np.diag(plain), rtol=1e-12)
+    stddev = np.sqrt(np.diag(decorrelated))
+    correlation = decorrelated / np.outer(stddev, stddev)
+    assert np.abs(correlation[off_diagonal]).max() <= 1 / 1.1 + 1e-12
+    # the ridge's thin direction, the one a filter would trust most, widens many times over
+    thin = np.array([1, 0, 0, 0, -1, 0]) / np.sqrt(2)
+    assert thin @ decorrelated @ thin > 100 * (thin @ plain @ thin)
+    stacked = calibrated_covariance(
+        np.stack([photometric] * 3), np.stack([depth] * 3), 2.0, 0.5, 0.1
+    )
+    np.testing.assert_allclose(stacked, np.stack([decorrelated] * 3), rtol=1e-12)
 
 
 def test_composed_covariance_is_that_of_the_composed_transform():

@@ -111,6 +111,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "fallback_baseline",
         "covariance_scale",
         "covariance_disparity_stddev_px",
+        "covariance_decorrelation",
         "step_translation_stddev",
         "step_rotation_stddev",
         "stereo_residual_reference",

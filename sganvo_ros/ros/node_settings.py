@@ -201,6 +201,14 @@ class NodeSettings:
             live=True,
         ),
     )
+    covariance_decorrelation: float = field(
+        default=0.06,
+        **_doc(
+            "share of each axis's variance added independently to the step covariance",
+            (0.0, 10.0),
+            live=True,
+        ),
+    )
     step_translation_stddev: float = field(
         default=0.05,
         **_doc(
@@ -369,6 +377,7 @@ class NodeSettings:
             input_fit=self.input_fit,
             covariance_scale=self.covariance_scale,
             covariance_disparity_stddev_px=self.covariance_disparity_stddev_px,
+            covariance_decorrelation=self.covariance_decorrelation,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,

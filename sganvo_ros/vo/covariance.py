@@ -14,7 +14,9 @@ a disparity noise of ``sigma_d`` px at each pixel through the same alignment,
 interpolation and the matcher's block), so both are scaled by factors calibrated on
 training drives of KITTI's rig (``OdometerConfig.covariance_scale`` and
 ``covariance_disparity_stddev_px``; ``bench/covariance_consistency.py`` measures them on
-held-out drives and through other rigs). Before this, the depth's part was a relative
+held-out drives and through other rigs). Both terms also trust some combinations of axes
+far more than the errors bear out, so a third factor, ``covariance_decorrelation``, adds a
+small independent share to each axis. Before this, the depth's part was a relative
 length uncertainty along the step fitted on KITTI's rig alone, which a ZED-like rig with a
 quarter of its ``f_x b`` exceeded eight-fold.
 
@@ -70,15 +72,24 @@ def alignment_covariance(
 
 
 def calibrated_covariance(
-    photometric: np.ndarray, depth: np.ndarray, scale: float, disparity_stddev_px: float
+    photometric: np.ndarray,
+    depth: np.ndarray,
+    scale: float,
+    disparity_stddev_px: float,
+    decorrelation: float = 0.0,
 ) -> np.ndarray:
     """Return the step covariance from its two unit-factor terms under calibrated factors.
 
     ``photometric`` is :func:`alignment_covariance` with ``scale`` 1, ``depth`` its depth
-    term alone at 1 px; the odometer and the calibration (``bench/covariance_consistency.py``)
-    both combine them here.
+    term alone at 1 px (one ``[6, 6]`` pair, or stacks of them); the odometer and the
+    calibration (``bench/covariance_consistency.py``) both combine them here.
+    ``decorrelation`` adds that fraction of each axis's own variance as independent noise:
+    both terms come from one alignment and make some combinations of axes (the pitch with
+    the vertical motion, the yaw with the sideways one) look far surer than they are, and this
+    caps every correlation at ``1 / (1 + decorrelation)``.
     """
-    return scale * photometric + disparity_stddev_px**2 * depth
+    combined = scale * photometric + disparity_stddev_px**2 * depth
+    return combined + decorrelation * (combined * np.eye(6))
 
 
 def compose_covariance(

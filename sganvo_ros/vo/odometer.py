@@ -99,7 +99,8 @@ class OdometerConfig:
     Covariances (:mod:`sganvo_ros.vo.covariance`): a refined step's comes from the
     alignment, ``covariance_scale`` times ``sigma^2 H^-1`` plus what a disparity noise of
     ``covariance_disparity_stddev_px`` at each pixel of the stereo depth does to the motion,
-    both calibrated so that the normalised error is about 1
+    plus ``covariance_decorrelation`` times each axis's own variance (which caps the
+    correlations between axes), all calibrated so that the normalised error is about 1
     (``bench/covariance_consistency.py``). A step the refinement
     did not run on or did not keep falls back to a diagonal one: standard deviations
     ``step_translation_stddev`` (m) and ``step_rotation_stddev`` (rad), both multiplied by
@@ -162,8 +163,9 @@ class OdometerConfig:
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
-    covariance_scale: float = 0.5  # both fitted by bench/covariance_consistency.py
+    covariance_scale: float = 0.5  # all three fitted by bench/covariance_consistency.py
     covariance_disparity_stddev_px: float = 2.9  # px of the aligned view, an effective noise
+    covariance_decorrelation: float = 0.06
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
@@ -202,11 +204,10 @@ class OdometerConfig:
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
-        disparity_stddev = self.covariance_disparity_stddev_px
-        if not (math.isfinite(disparity_stddev) and disparity_stddev >= 0):
-            raise ValueError(
-                f"covariance_disparity_stddev_px must be >= 0, got {disparity_stddev}"
-            )
+        for name in ("covariance_disparity_stddev_px", "covariance_decorrelation"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a number >= 0, got {value}")
         for name in ("lost_stereo_residual", "lost_photometric_residual"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0 (inf = off), got {getattr(self, name)}")
@@ -264,8 +265,8 @@ class OdometryEstimate:
     step_covariance: np.ndarray  # [6, 6] of t_prev_cur, previous camera axes
     covariance_source: str  # of step_covariance: first, alignment, fixed (fallback) or lost
     # An alignment's step_covariance as its two terms, the photometric one at
-    # covariance_scale 1 and the depth's at covariance_disparity_stddev_px 1: the covariance
-    # is linear in both factors, so a calibration refits them from one run. None otherwise.
+    # covariance_scale 1 and the depth's at covariance_disparity_stddev_px 1, with no
+    # decorrelation: a calibration refits all three factors from one run. None otherwise.
     step_covariance_terms: tuple[np.ndarray, np.ndarray] | None
     pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
     hidden_reset: bool  # the reset policy zeroed the recurrent state before this frame
@@ -681,7 +682,11 @@ class Odometer:
             t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
             key = (photometric, depth)
             photometric, depth = (step_from_keyframe(c, t_key_prev) for c in key)
-        factors = (cfg.covariance_scale, cfg.covariance_disparity_stddev_px)
+        factors = (
+            cfg.covariance_scale,
+            cfg.covariance_disparity_stddev_px,
+            cfg.covariance_decorrelation,
+        )
         step = calibrated_covariance(photometric, depth, *factors)
         key_covariance = None if t_key_cur is None else calibrated_covariance(*key, *factors)
         return step, key_covariance, (photometric, depth)
