@@ -79,6 +79,11 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
         ("keyframe_max_flow_px", 0.0, lambda n: n.odometer.config.keyframe_max_flow_px == 0.0),
         ("refine_depth_noise_px", 0.05, lambda n: n.odometer.config.refine_depth_noise_px == 0.05),
         ("step_rotation_stddev", 0.01, lambda n: n.odometer.config.step_rotation_stddev == 0.01),
+        (
+            "covariance_decorrelation",
+            0.2,
+            lambda n: n.odometer.config.covariance_decorrelation == 0.2,
+        ),
         ("depth_every", 3, lambda node: node.settings.depth_every == 3),
         ("warn_period", 0.5, lambda node: node._status.warn_period_s == 0.5),
         ("pairing_tolerance", 0.02, lambda node: node._pairer.tolerance_ns == 20_000_000),
