@@ -75,6 +75,10 @@
                               # pixel weights assume: pixels whose depth noise moves their
                               # residual most pull less; -1 = auto (0.05 on a narrow pair such
                               # as a ZED, RealSense or OAK-D, off on a wide one); 0 = off
+    slow_blur_px: 1.0         # [live, 0..10] while the keyframe carries the frames (a robot
+                              # that creeps), blur both images by this Gaussian sigma (px at
+                              # 416 wide) before the alignment: across a fraction of a pixel of
+                              # flow the warp's interpolation biases each step short; 0 = off
     align_width: 0            # [0..] stereo matching and the motion alignment at this width:
                               # 0 = the network's input (416); wider = the same crop of the
                               # camera image at up to this width (more accurate on big images

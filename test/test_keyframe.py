@@ -90,7 +90,7 @@ def _recording(monkeypatch, keep_keyframe_alignments: bool = True):
         older = still is not None and not torch.equal(still, torch.eye(4, dtype=still.dtype))
         calls.append(
             {"previous": previous, "start": start, "guesses": list(guesses), "still": still,
-             "older": older}
+             "older": older, "blur_px": config.blur_px}
         )
         if older and not keep_keyframe_alignments:
             return type(result)(start, False, result.start_cost, result.start_cost, 0.01)
@@ -142,3 +142,19 @@ def test_the_keyframe_limit_is_checked():
     for bad in (-1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="keyframe_max_flow_px"):
             OdometerConfig(keyframe_max_flow_px=bad)
+
+
+def test_a_slow_camera_is_aligned_on_blurred_images_and_a_fast_one_is_not(monkeypatch):
+    """``slow_blur_px`` follows the keyframe: while it carries the frames, the motion is slow."""
+    calls = _recording(monkeypatch)
+    still = [FRAMES[0]] * 5
+    _step_all(Odometer(tiny_model(), OdometerConfig(slow_blur_px=1.5)), still)
+    assert [c["blur_px"] for c in calls] == [0.0, 1.5, 1.5, 1.5]  # slow once a frame was carried
+    calls.clear()
+    _step_all(Odometer(tiny_model(), OdometerConfig(keyframe_max_flow_px=0.0)), still)
+    assert calls and all(c["blur_px"] == 0.0 for c in calls)  # no keyframe: never called slow
+    calls.clear()
+    _step_all(Odometer(tiny_model(), OdometerConfig(slow_blur_px=0.0)), still)
+    assert calls and all(c["blur_px"] == 0.0 for c in calls)
+    with pytest.raises(ValueError, match="slow_blur_px"):
+        OdometerConfig(slow_blur_px=-1.0)

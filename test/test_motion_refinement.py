@@ -254,3 +254,43 @@ def test_depth_noise_weights_leave_the_motion_recovered_and_pull_far_points_less
     usable = torch.isfinite(kept)
     far, near = points[2][usable] > 20.0, points[2][usable] < 8.0
     assert float(kept[usable][far].mean()) < float(kept[usable][near].mean()) <= 1.0
+
+
+def test_a_blur_keeps_a_flat_image_flat_and_its_mean():
+    flat = torch.full((1, 1, 20, 30), 0.4)
+    torch.testing.assert_close(motion_refinement.gaussian_blur(flat, 1.5), flat)
+    noise = torch.rand(1, 1, 40, 60, generator=torch.Generator().manual_seed(1))
+    blurred = motion_refinement.gaussian_blur(noise, 1.0)
+    assert blurred.shape == noise.shape and blurred.std() < 0.5 * noise.std()
+    assert abs(float(blurred.mean() - noise.mean())) < 0.01
+    for bad in (-1.0, float("nan"), motion_refinement.MAX_BLUR_PX + 1):
+        with pytest.raises(ValueError, match="blur_px"):
+            RefinementConfig(blur_px=bad)
+
+
+def test_a_blur_takes_away_the_short_step_of_a_creeping_camera(tmp_path):
+    """Across a fraction of a pixel of flow the bilinear warp pulls the step towards zero.
+
+    A robot that waits, then creeps at 1 to 8 cm a frame, aligned frame to frame under the
+    true depth, finishing at half size as the odometer does.
+    """
+    synthesize(tmp_path, "00", 80, (416, 128), seed=5, profile="slow_start")
+    seq = KittiSequence(tmp_path, "00")
+    ratios = {0.0: [], 1.0: []}
+    for i in range(1, len(seq)):
+        a, b = seq.frame(i - 1), seq.frame(i)
+        truth = np.linalg.inv(a.gt_pose) @ b.gt_pose
+        if not 0.01 < np.linalg.norm(truth[:3, 3]) < 0.08:
+            continue
+        previous = torch.from_numpy(a.left).permute(2, 0, 1)[None].float() / 255
+        current = torch.from_numpy(b.left).permute(2, 0, 1)[None].float() / 255
+        depth = torch.from_numpy(seq.depth(i))[None, None].float()
+        depth[depth <= 0] = 1e3
+        k = torch.from_numpy(a.intrinsics).float()
+        for blur, found in ratios.items():
+            config = RefinementConfig(blur_px=blur, finest_level=1)
+            result = refine_motion(previous, current, depth, torch.eye(4), k, config)
+            found.append(float(result.motion[2, 3]) / truth[2, 3])
+    assert len(ratios[0.0]) >= 15
+    plain, blurred = (abs(float(np.median(ratios[blur])) - 1.0) for blur in (0.0, 1.0))
+    assert blurred < 0.05 and plain > 2 * blurred, (plain, blurred)

@@ -78,6 +78,7 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
         ("stereo_matcher", "block", lambda node: node.odometer.config.stereo_matcher == "block"),
         ("keyframe_max_flow_px", 0.0, lambda n: n.odometer.config.keyframe_max_flow_px == 0.0),
         ("refine_depth_noise_px", 0.05, lambda n: n.odometer.config.refine_depth_noise_px == 0.05),
+        ("slow_blur_px", 2.0, lambda n: n.odometer.config.slow_blur_px == 2.0),
         ("step_rotation_stddev", 0.01, lambda n: n.odometer.config.step_rotation_stddev == 0.01),
         (
             "covariance_decorrelation",
@@ -109,6 +110,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "refine_on_measured",
         "keyframe_max_flow_px",
         "refine_depth_noise_px",
+        "slow_blur_px",
         "path_max_length",
         "publish_depth",
         "depth_every",

@@ -153,6 +153,14 @@ class NodeSettings:
             live=True,
         ),
     )
+    slow_blur_px: float = field(
+        default=1.0,
+        **_doc(
+            "Gaussian blur (px) of both images before aligning while the camera creeps; 0 = off",
+            (0.0, 10.0),
+            live=True,
+        ),
+    )
     align_width: int = field(
         default=0,
         **_doc(
@@ -374,6 +382,7 @@ class NodeSettings:
             align_width=self.align_width,
             keyframe_max_flow_px=self.keyframe_max_flow_px,
             refine_depth_noise_px=self.refine_depth_noise_px,
+            slow_blur_px=self.slow_blur_px,
             input_fit=self.input_fit,
             covariance_scale=self.covariance_scale,
             covariance_disparity_stddev_px=self.covariance_disparity_stddev_px,

@@ -38,6 +38,8 @@ from sganvo_ros.geometry import (
 )
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
+MAX_BLUR_PX = 10.0  # a wider blur leaves nothing to align
+
 
 @dataclass(frozen=True)
 class RefinementConfig:
@@ -57,6 +59,10 @@ class RefinementConfig:
     # noise does (far points under parallax, on a narrow stereo pair) pull less.
     depth_noise_px: float = 0.0
     intensity_noise: float = 0.01  # residual spread of a tracked frame, images in [0, 1]
+    # A Gaussian blur of both grey images first (its sigma in px of the aligned view; 0 =
+    # off): across a fraction of a pixel of flow the bilinear warp biases the alignment
+    # towards no motion (pixel locking), and a blur smooths that bias away.
+    blur_px: float = 0.0
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.levels < 1 or not 0 <= self.finest_level < self.levels:
@@ -64,6 +70,10 @@ class RefinementConfig:
         if not (self.depth_noise_px >= 0 and self.intensity_noise > 0):
             raise ValueError(
                 f"refinement needs depth_noise_px >= 0 and intensity_noise > 0, got {self}"
+            )
+        if not (math.isfinite(self.blur_px) and 0 <= self.blur_px <= MAX_BLUR_PX):
+            raise ValueError(
+                f"refinement blur_px must be within [0, {MAX_BLUR_PX}], got {self.blur_px}"
             )
 
     def to_dict(self) -> dict[str, Any]:
@@ -80,6 +90,18 @@ _BORDER_PX = 1e-3  # round-off at the image border must not invalidate a pixel
 
 def _grey(image: torch.Tensor) -> torch.Tensor:
     return image.mean(dim=1, keepdim=True)
+
+
+def gaussian_blur(grey: torch.Tensor, sigma_px: float) -> torch.Tensor:
+    """Blur ``[1, 1, H, W]`` by a separable Gaussian of ``sigma_px`` (3 sigma wide)."""
+    radius = max(1, math.ceil(3.0 * sigma_px))
+    offsets = torch.arange(-radius, radius + 1, dtype=grey.dtype, device=grey.device)
+    kernel = torch.exp(-0.5 * (offsets / sigma_px) ** 2)
+    kernel = kernel / kernel.sum()
+    padded = F.pad(grey, (radius, radius, 0, 0), mode="replicate")
+    rows = F.conv2d(padded, kernel.view(1, 1, 1, -1))
+    padded = F.pad(rows, (0, 0, radius, radius), mode="replicate")
+    return F.conv2d(padded, kernel.view(1, 1, -1, 1))
 
 
 def _gradients(image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -332,6 +354,9 @@ def refine_motion(
     """
     # Grey once: the costs below take grey images as they are (the mean of one channel).
     previous_grey, current_grey = _grey(previous), _grey(current)
+    if config.blur_px > 0:
+        previous_grey = gaussian_blur(previous_grey, config.blur_px)
+        current_grey = gaussian_blur(current_grey, config.blur_px)
     start_cost, start_residual = _photometric(
         previous_grey, current_grey, depth, t_prev_cur, intrinsics, config
     )

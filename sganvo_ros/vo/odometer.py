@@ -61,7 +61,12 @@ from sganvo_ros.vo.covariance import (
     compose_covariance,
 )
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
-from sganvo_ros.vo.motion_refinement import RefinementConfig, RefinementResult, refine_motion
+from sganvo_ros.vo.motion_refinement import (
+    MAX_BLUR_PX,
+    RefinementConfig,
+    RefinementResult,
+    refine_motion,
+)
 from sganvo_ros.vo.network_input import InputFit, check_input_fit
 from sganvo_ros.vo.stereo_depth import (
     AUTO_MATCHER,
@@ -128,7 +133,10 @@ class OdometerConfig:
     residual most pull less (:class:`~sganvo_ros.vo.motion_refinement.RefinementConfig`;
     0 = off; -1 = auto, the default: ``AUTO_DEPTH_NOISE_PX`` on a narrow pair, where it
     helps, and off on a wide one such as KITTI's, where it costs a little;
-    ``docs/odometer_accuracy.md``).
+    ``docs/odometer_accuracy.md``). ``slow_blur_px``: while the camera moves slowly (the
+    keyframe carries the frames), both images are blurred by this Gaussian sigma (px at the
+    network's width) before the alignment: across a fraction of a pixel of flow a frame, the
+    bilinear warp biases each step short (0 = never).
 
     ``input_fit``: how an image of another shape reaches the network size, ``crop`` (the
     centred band of the network's aspect, then a resize: square pixels stay square) or
@@ -156,6 +164,7 @@ class OdometerConfig:
     align_width: int = 0
     keyframe_max_flow_px: float = 2.0
     refine_depth_noise_px: float = -1.0
+    slow_blur_px: float = 1.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
     input_fit: str = "crop"
@@ -186,6 +195,11 @@ class OdometerConfig:
             raise ValueError(
                 "refine_depth_noise_px must be -1 (auto), 0 (off) or a disparity noise in px, "
                 f"got {self.refine_depth_noise_px!r}"
+            )
+        if not (math.isfinite(self.slow_blur_px) and 0 <= self.slow_blur_px <= MAX_BLUR_PX):
+            raise ValueError(
+                f"slow_blur_px must be 0 (off) or a blur in px up to {MAX_BLUR_PX}, got "
+                f"{self.slow_blur_px!r}"
             )
         if not isinstance(self.align_width, int) or self.align_width < 0:
             raise ValueError(f"align_width must be 0 or a width in px, got {self.align_width!r}")
@@ -345,6 +359,7 @@ class Odometer:
         self._last_motion: torch.Tensor | None = None  # the last tracked frame's t_prev_cur
         self._previous_view: torch.Tensor | None = None  # its image as the alignment saw it
         self._keyframe: Keyframe | None = None  # what the next frame is aligned against
+        self._slow_motion = False  # the last frames moved under the keyframe's flow limit
         self._last_stamp_ns: int | None = None
         self._index = 0
         self.failed_frames = 0
@@ -605,6 +620,7 @@ class Odometer:
             self.refinement,
             levels=self.refinement.levels + view.extra_levels,
             depth_noise_px=self.config.depth_noise_px(fx_baseline / view.scale),
+            blur_px=self.config.slow_blur_px * view.scale if self._slow_motion else 0.0,
         )
         last = self._last_motion if self.config.try_last_motion else None
         keyframe = self._keyframe
@@ -641,11 +657,17 @@ class Odometer:
     def _follow_keyframe(
         self, view: AlignmentView, t_key_cur: torch.Tensor | None, depth: torch.Tensor | None
     ) -> None:
-        """After a tracked frame: keep the keyframe, or take this frame as the new one."""
+        """After a tracked frame: keep the keyframe, or take this frame as the new one.
+
+        Also note whether the camera moves slowly, for the next frame's alignment
+        (``slow_blur_px``): the keyframe carried this frame, or it had carried one before.
+        """
         limit = self.config.keyframe_max_flow_px
         keyframe = self._keyframe
+        self._slow_motion = False
         if limit > 0 and t_key_cur is not None and keyframe is not None:
             flow = mean_flow_px(depth, t_key_cur, view.intrinsics, self.refinement.max_depth_m)
+            self._slow_motion = flow / view.scale <= limit or keyframe.frames > 0
             if flow / view.scale <= limit:
                 keyframe.t_key_prev = t_key_cur.double()
                 keyframe.frames += 1
