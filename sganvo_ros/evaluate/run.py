@@ -203,6 +203,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "odometer's, -1 = auto: 0.05 on a narrow stereo pair, off on a wide one; 0 = off)",
     )
     parser.add_argument(
+        "--slow-blur-px",
+        type=non_negative_float,
+        help="blur both images by this Gaussian sigma (px) before aligning while the keyframe "
+        "carries the frames (default: the odometer's, 1; 0 = off)",
+    )
+    parser.add_argument(
         "--refine-finest-level",
         type=int_in_range(0),
         help="the last refinement level aligned (default: the odometer's; 0 = full size)",
@@ -234,6 +240,7 @@ def run(args: argparse.Namespace) -> int:
         "refine_finest_level": args.refine_finest_level,
         "keyframe_max_flow_px": args.keyframe_max_flow_px,
         "refine_depth_noise_px": args.refine_depth_noise_px,
+        "slow_blur_px": args.slow_blur_px,
     }
     refinement = {key: value for key, value in given.items() if value is not None}
     odometer = Odometer.from_checkpoint(
