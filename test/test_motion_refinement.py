@@ -294,3 +294,18 @@ def test_a_blur_takes_away_the_short_step_of_a_creeping_camera(tmp_path):
     assert len(ratios[0.0]) >= 15
     plain, blurred = (abs(float(np.median(ratios[blur])) - 1.0) for blur in (0.0, 1.0))
     assert blurred < 0.05 and plain > 2 * blurred, (plain, blurred)
+
+
+def test_a_blurred_alignment_counts_its_residual_noise_once_per_blurred_area(pairs, monkeypatch):
+    """A blur makes neighbouring residuals share their noise; ``H`` counts each pixel alone."""
+    assert motion_refinement.blurred_noise_area(0.0) == 1.0
+    assert motion_refinement.blurred_noise_area(0.1) == 1.0  # too small a blur to matter
+    assert motion_refinement.blurred_noise_area(2.0) == pytest.approx(16.0 * math.pi)
+    previous, current, depth, k, truth = pairs[0]
+    config = RefinementConfig(blur_px=1.0)
+    counted = refine_motion(previous, current, depth, truth, k, config)
+    monkeypatch.setattr(motion_refinement, "blurred_noise_area", lambda sigma_px: 1.0)
+    independent = refine_motion(previous, current, depth, truth, k, config)
+    torch.testing.assert_close(counted.normal_matrix, independent.normal_matrix)
+    ratio = counted.residual_variance / independent.residual_variance
+    assert ratio == pytest.approx(4.0 * math.pi)

@@ -92,6 +92,15 @@ def _grey(image: torch.Tensor) -> torch.Tensor:
     return image.mean(dim=1, keepdim=True)
 
 
+def blurred_noise_area(sigma_px: float) -> float:
+    """Pixels over which a Gaussian blur of ``sigma_px`` correlates white noise: ``4 pi sigma^2``.
+
+    At least 1 (no blur, or one too small to matter): the residuals of a blurred alignment
+    are that many times fewer independent measurements than ``H`` counts.
+    """
+    return max(1.0, 4.0 * math.pi * sigma_px**2)
+
+
 def gaussian_blur(grey: torch.Tensor, sigma_px: float) -> torch.Tensor:
     """Blur ``[1, 1, H, W]`` by a separable Gaussian of ``sigma_px`` (3 sigma wide)."""
     radius = max(1, math.ceil(3.0 * sigma_px))
@@ -146,6 +155,8 @@ class RefinementResult:
     # The last Gauss-Newton step's undamped normal matrix J^T W J [6, 6] of the perturbation
     # ``exp([rho, phi]) T``, and the weighted residual variance there: what the covariance
     # of a kept refinement is made of (:mod:`sganvo_ros.vo.covariance`). None when no step ran.
+    # On blurred images the variance is counted once per pixel the blur makes a residual's
+    # noise share (:func:`blurred_noise_area`), since ``H`` counts every pixel as independent.
     normal_matrix: torch.Tensor | None = None
     residual_variance: float | None = None
     # At that step, ``S = sum_i (w_i g_i Z_i^2)^2 J_i J_i^T`` [6, 6], ``g_i`` the pixel's
@@ -391,7 +402,8 @@ def refine_motion(
         previous_grey, current_grey, depth, estimate, intrinsics, config
     )
     normal_matrix = None if last is None else last.normal_matrix
-    variance = None if last is None else last.residual_variance
+    noise_area = blurred_noise_area(config.blur_px)
+    variance = None if last is None else last.residual_variance * noise_area
     sensitivity = None if last is None else last.depth_sensitivity()
     if config.try_still:
         still = torch.eye(4, dtype=estimate.dtype) if still is None else still.to(estimate)
