@@ -667,8 +667,9 @@ class Odometer:
         self._slow_motion = False
         if limit > 0 and t_key_cur is not None and keyframe is not None:
             flow = mean_flow_px(depth, t_key_cur, view.intrinsics, self.refinement.max_depth_m)
-            self._slow_motion = flow / view.scale <= limit or keyframe.frames > 0
-            if flow / view.scale <= limit:
+            carried = flow / view.scale <= limit
+            self._slow_motion = carried or keyframe.frames > 0
+            if carried:
                 keyframe.t_key_prev = t_key_cur.double()
                 keyframe.frames += 1
                 return
