@@ -620,7 +620,9 @@ class Odometer:
             self.refinement,
             levels=self.refinement.levels + view.extra_levels,
             depth_noise_px=self.config.depth_noise_px(fx_baseline / view.scale),
-            blur_px=self.config.slow_blur_px * view.scale if self._slow_motion else 0.0,
+            blur_px=min(MAX_BLUR_PX, self.config.slow_blur_px * view.scale)
+            if self._slow_motion
+            else 0.0,
         )
         last = self._last_motion if self.config.try_last_motion else None
         keyframe = self._keyframe
