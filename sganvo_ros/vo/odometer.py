@@ -616,13 +616,14 @@ class Odometer:
         The keyframe's alignment counts only when it is kept and not lost; otherwise the
         frame is aligned to the previous one, as without keyframes.
         """
+        blur_px = 0.0
+        if self._slow_motion:  # against the warp's pixel locking at sub-pixel flow
+            blur_px = min(MAX_BLUR_PX, self.config.slow_blur_px * view.scale)
         config = replace(
             self.refinement,
             levels=self.refinement.levels + view.extra_levels,
             depth_noise_px=self.config.depth_noise_px(fx_baseline / view.scale),
-            blur_px=min(MAX_BLUR_PX, self.config.slow_blur_px * view.scale)
-            if self._slow_motion
-            else 0.0,
+            blur_px=blur_px,
         )
         last = self._last_motion if self.config.try_last_motion else None
         keyframe = self._keyframe
