@@ -5,11 +5,15 @@ This runs the odometer over drives of ``config/shipped_drives.yaml`` (rendered i
 ``--data`` when missing) and compares each frame's motion error with its reported
 covariance (:mod:`sganvo_ros.evaluate.consistency`):
 
-1. **Calibration**, on training drives of KITTI's rig (``--calibrate``): the alignment's
+1. **Calibration**, on training drives of KITTI's rig (``--calibrate``) and, as a set of
+   their own, on two drives of KITTI's rig that wait and then creep off
+   (``--calibrate-creep``, rendered here with seeds of their own): the alignment's
    covariance is ``kappa sigma^2 H^-1`` plus the depth's term of a disparity noise of
    ``sigma_d`` px (:mod:`sganvo_ros.vo.covariance`); ``kappa`` and ``sigma_d`` are fitted so
    that the median NEES of the translation and of the rotation part each equal the
-   chi-square median of 3 degrees of freedom; then the decorrelation (the share of each
+   chi-square median of 3 degrees of freedom, in each set (at speed the depth's term
+   dominates and leaves ``kappa`` free; creeping, without parallax, the photometric term is
+   all there is, and fixes it); then the decorrelation (the share of each
    axis's own variance added independently) so that the median NEES of all six axes together
    equals chi-square's median of 6. The two parts alone cannot see how far the alignment
    over-trusts some combinations of axes (the pitch with the vertical motion, the yaw with
@@ -67,6 +71,11 @@ RESULTS = ROOT / "bench" / "results"
 KAPPAS = np.logspace(-2.0, 3.0, 101)
 DISPARITY_STDDEVS = np.linspace(0.0, 5.0, 101)  # px
 DECORRELATIONS = np.linspace(0.0, 0.5, 101)
+# (name, sganvo-synth --rig, --profile, seed): KITTI's rig creeping, for the calibration
+CREEP_CALIBRATIONS = (
+    ("creep_kitti_5300", "kitti", "slow_start", 5300),
+    ("creep_kitti_5301", "kitti", "slow_start", 5301),
+)
 # (name, sganvo-synth --rig, --profile, seed): rigs no calibration drive was filmed through
 RIG_TESTS = (
     ("zed", "zed", "random", 5200),
@@ -160,33 +169,47 @@ def _chi2_miss(covariance: np.ndarray, errors: np.ndarray, part: slice) -> float
     return np.log(median / CHI2_MEDIAN[part.stop - part.start]) ** 2
 
 
-def fit_factors(frames: list[Frame]) -> Factors:
-    """Fit the factors on the calibration frames, a step at a time.
-
-    ``kappa`` and ``sigma_d`` whose median translation and rotation NEES match chi-square's,
-    then the decorrelation whose median NEES of all six axes does.
-    """
+def _stacked(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the photometric terms, depth terms and motion errors of the aligned frames."""
     aligned = [f for f in frames if f.terms is not None]
     if not aligned:
-        raise SystemExit("error: no calibration frame has an alignment covariance")
-    photometric = np.stack([f.terms[0] for f in aligned])
-    depth = np.stack([f.terms[1] for f in aligned])
-    errors = np.stack([motion_error(f.estimate, f.truth) for f in aligned])
+        raise SystemExit("error: a calibration set has no frame with an alignment covariance")
+    return (
+        np.stack([f.terms[0] for f in aligned]),
+        np.stack([f.terms[1] for f in aligned]),
+        np.stack([motion_error(f.estimate, f.truth) for f in aligned]),
+    )
 
-    best, best_miss = (1.0, 0.0), np.inf
-    for disparity_stddev in DISPARITY_STDDEVS:
-        for kappa in KAPPAS:
-            covariance = calibrated_covariance(photometric, depth, kappa, disparity_stddev)
-            miss = sum(
-                _chi2_miss(covariance, errors, part) for part in (slice(0, 3), slice(3, 6))
+
+def fit_factors(*frame_sets: list[Frame]) -> Factors:
+    """Fit the factors on sets of calibration frames, a step at a time.
+
+    ``kappa`` and ``sigma_d`` whose median translation and rotation NEES match chi-square's,
+    then the decorrelation whose median NEES of all six axes does; each set's misses count
+    on their own, so a small set is not outvoted. A set of a camera that creeps is what
+    fixes ``kappa``: at speed the depth's term dominates and any ``kappa`` from 0.01 to 0.5
+    fits as well, while without parallax the photometric term is all there is.
+    """
+    sets = [_stacked(frames) for frames in frame_sets]
+
+    def miss(kappa: float, disparity_stddev: float, share: float, parts: list[slice]) -> float:
+        return sum(
+            _chi2_miss(
+                calibrated_covariance(photometric, depth, kappa, disparity_stddev, share),
+                errors,
+                part,
             )
-            if miss < best_miss:
-                best, best_miss = (float(kappa), float(disparity_stddev)), miss
-    misses = [
-        _chi2_miss(calibrated_covariance(photometric, depth, *best, share), errors, slice(0, 6))
-        for share in DECORRELATIONS
-    ]
-    return Factors(*best, float(DECORRELATIONS[int(np.argmin(misses))]))
+            for photometric, depth, errors in sets
+            for part in parts
+        )
+
+    parts = [slice(0, 3), slice(3, 6)]
+    best = min(
+        ((float(k), float(s)) for s in DISPARITY_STDDEVS for k in KAPPAS),
+        key=lambda factors: miss(*factors, 0.0, parts),
+    )
+    share = min(DECORRELATIONS, key=lambda share: miss(*best, share, [slice(0, 6)]))
+    return Factors(*best, float(share))
 
 
 def score(passes: list[DrivePass], covariance_of) -> dict:
@@ -248,6 +271,10 @@ def main() -> int:
     )
     parser.add_argument("--calibrate", nargs="+", default=["k00a", "r00", "s00"])
     parser.add_argument("--test", nargs="+", default=["10", "t10b", "t01", "t02"])
+    parser.add_argument(
+        "--calibrate-creep", nargs="*", default=[name for name, *_ in CREEP_CALIBRATIONS],
+        help="drives of KITTI's rig creeping, rendered here, a calibration set of their own",
+    )  # fmt: skip
     parser.add_argument("--calibration-frames", type=int, default=150)
     parser.add_argument("--frames", type=int, default=300, help="frames of each test drive")
     parser.add_argument(
@@ -271,22 +298,28 @@ def main() -> int:
         LOG.info("drive %s", name)
         return run_drive(odometer, KittiSequence(args.data, name), frames)
 
-    def rig_pass(name: str) -> DrivePass:
-        _, rig, profile, seed = next(r for r in RIG_TESTS if r[0] == name)
-        root = args.rig_data / f"{name}_{args.rig_frames}"
+    def rig_pass(name: str, frames: int) -> DrivePass:
+        _, rig, profile, seed = next(r for r in (*RIG_TESTS, *CREEP_CALIBRATIONS) if r[0] == name)
+        root = args.rig_data / f"{name}_{frames}"
         if not (root / "poses" / "00.txt").is_file():
             LOG.info("rendering %s into %s", name, root)
-            synthesize(root, "00", args.rig_frames, None, seed, profile=profile, rig=make_rig(rig))
+            synthesize(root, "00", frames, None, seed, profile=profile, rig=make_rig(rig))
         LOG.info("drive %s", name)
-        return run_drive(odometer, KittiSequence(root, "00"), args.rig_frames)
+        return run_drive(odometer, KittiSequence(root, "00"), frames)
 
     def test_passes() -> dict[str, DrivePass]:
         passes = {name: drive_pass(name, args.frames) for name in args.test}
-        return passes | {name: rig_pass(name) for name in args.rig_test}
+        return passes | {name: rig_pass(name, args.rig_frames) for name in args.rig_test}
 
     calibration = [drive_pass(name, args.calibration_frames) for name in args.calibrate]
-    fitted = fit_factors([f for p in calibration for f in p.frames])
-    LOG.info("fitted on %s: %s", ", ".join(args.calibrate), fitted.label())
+    creeps = [rig_pass(name, args.calibration_frames) for name in args.calibrate_creep]
+    sets = [[f for p in calibration for f in p.frames]]
+    if creeps:
+        sets.append([f for p in creeps for f in p.frames])
+    fitted = fit_factors(*sets)
+    LOG.info(
+        "fitted on %s: %s", ", ".join([*args.calibrate, *args.calibrate_creep]), fitted.label()
+    )
     tests = test_passes()
     odometer.reconfigure(network_config)
     networks = test_passes()
@@ -334,7 +367,8 @@ def main() -> int:
     machine = f"{cpu_name()}, one torch thread, torch {torch.__version__}"
     table = format_table(header, rows)
     text = (
-        f"Calibrated on {', '.join(args.calibrate)} ({args.calibration_frames} frames each, "
+        f"Calibrated on {', '.join(args.calibrate)} and, creeping, "
+        f"{', '.join(args.calibrate_creep) or 'none'} ({args.calibration_frames} frames each, "
         f"KITTI's rig); scored on {', '.join(args.test)} ({args.frames} frames each) and "
         f"through other rigs on {', '.join(args.rig_test) or 'none'} ({args.rig_frames} "
         f"frames each); {machine}.\n\n{table}\n"

@@ -41,8 +41,12 @@ from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TRAJECTORY = ROOT.parent / "shared" / "data" / "kitti_odometry_gt_poses" / "10.txt"
 # the means added one by one: each row has those of the rows above it
-_BEFORE = {"try_last_motion": False, "refine_on_measured": False, "keyframe_max_flow_px": 0.0}
-_FRAME_TO_FRAME = {"keyframe_max_flow_px": 0.0}
+_HALF_SIZE = {"refine_finest_level": 1}
+_BEFORE = {
+    "try_last_motion": False, "refine_on_measured": False, "keyframe_max_flow_px": 0.0,
+    **_HALF_SIZE,
+}  # fmt: skip
+_FRAME_TO_FRAME = {"keyframe_max_flow_px": 0.0, **_HALF_SIZE}
 STAGES = {
     "network alone (the paper)": OdometerConfig(refine_iterations=0, stereo_depth=False),
     "+ motion refinement, 8 steps/level": OdometerConfig(
@@ -62,9 +66,10 @@ STAGES = {
     "+ aligned under the measured pixels alone (the default before)": OdometerConfig(
         **_FRAME_TO_FRAME
     ),
-    "+ aligned against a keyframe (the node's default)": OdometerConfig(),
-    "the node's default, last refinement level at full size": OdometerConfig(
-        refine_finest_level=0
+    "+ aligned against a keyframe (the default before)": OdometerConfig(**_HALF_SIZE),
+    "+ finished at full size by two steps (the node's default)": OdometerConfig(),
+    "the node's default, twenty steps at full size": OdometerConfig(
+        refine_full_size_iterations=-1
     ),
 }
 

@@ -55,9 +55,12 @@
                               # photometric refinement of each frame's motion under the
                               # network's depth; 0 = the pose network's motion as it is
     refine_levels: 3          # [live, 1..8] pyramid levels of that refinement
-    refine_finest_level: 1    # [live, 0..refine_levels - 1] last level aligned: 1 = half size
-                              # (10 frames/s on 2 CPU cores), 0 = full size (about 60 ms more a
-                              # frame there, a little better)
+    refine_finest_level: 0    # [live, 0..refine_levels - 1] last level aligned: 0 = full size,
+                              # 1 = half size (5 to 8 ms less a frame on 2 CPU cores, and
+                              # less accurate)
+    refine_full_size_iterations: 2  # [live, -1..1000] Gauss-Newton steps at full size, after
+                              # the coarser levels; -1 = refine_iterations. Two are as accurate
+                              # as twenty there (docs/odometer_accuracy.md)
     stereo_matcher: auto      # [live] auto, block or semi-global. auto: block matching on a
                               # wide pair (fx * baseline >= 60 px m at the network size, as
                               # KITTI's 130), where it gives the better motion; semi-global on
@@ -104,9 +107,9 @@
     # twist's in base_frame (REP-105). A frame without a kept refinement falls back to the
     # fixed deviations below, multiplied by max(1, stereo residual / stereo_residual_reference)
     # (the mean |I_left - I_right warped|, intensities in [0, 1]).
-    covariance_scale: 0.5                # [1e-6, 1e6]
-    covariance_disparity_stddev_px: 2.9  # [0, 100]
-    covariance_decorrelation: 0.06       # [0, 10]
+    covariance_scale: 0.63               # [1e-6, 1e6]
+    covariance_disparity_stddev_px: 1.9  # [0, 100]
+    covariance_decorrelation: 0.015      # [0, 10]
     step_translation_stddev: 0.05   # [1e-6, 100] m per frame, fallback
     step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame, fallback
     stereo_residual_reference: 0.1  # [1e-6, 1]

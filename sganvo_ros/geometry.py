@@ -78,6 +78,31 @@ def pose_vec_to_mat(pose_vec: torch.Tensor) -> torch.Tensor:
     return torch.cat([top, bottom], dim=-2)
 
 
+def increment_to_mat(pose_vec: torch.Tensor) -> torch.Tensor:
+    """:func:`pose_vec_to_mat` of one ``[6]`` vector, in Python floats: float64 ``[4, 4]``.
+
+    The same Rodrigues formula, for the per-step increments of an alignment, where the
+    batched form's dozen small tensor operations cost a hundred times as much.
+    """
+    tx, ty, tz, x, y, z = pose_vec.tolist()
+    theta_sq = x * x + y * y + z * z
+    if theta_sq < _SMALL_ANGLE**2:
+        a, b = 1.0 - theta_sq / 6.0, 0.5 - theta_sq / 24.0
+    else:
+        theta = math.sqrt(theta_sq)
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta_sq
+    xy, xz, yz = x * y, x * z, y * z
+    return torch.tensor(
+        [
+            [1.0 - b * (y * y + z * z), b * xy - a * z, b * xz + a * y, tx],
+            [b * xy + a * z, 1.0 - b * (x * x + z * z), b * yz - a * x, ty],
+            [b * xz - a * y, b * yz + a * x, 1.0 - b * (x * x + y * y), tz],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        dtype=torch.float64,
+    )
+
+
 def mat_to_pose_vec(transform: torch.Tensor) -> torch.Tensor:
     """``[..., 4, 4]`` transform -> ``[..., 6]`` pose vector."""
     return torch.cat([transform[..., :3, 3], so3_log(transform[..., :3, :3])], dim=-1)

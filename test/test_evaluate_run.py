@@ -182,10 +182,12 @@ def test_the_alignment_options_reach_the_odometer(inputs, tmp_path, monkeypatch)
 
     monkeypatch.setattr(Odometer, "step", recording)
     args = ["run", "--checkpoint", str(checkpoint), "--bag", str(root), "--sequence", "00"]
-    options = ["--align-width", "144", "--refine-finest-level", "0"]
+    options = ["--align-width", "144", "--refine-finest-level", "1"]
+    options += ["--refine-full-size-iterations", "5"]
     options += ["--keyframe-max-flow-px", "0", "--slow-blur-px", "2.5"]
     assert main(args + options + ["--out", str(tmp_path / "out")]) == 0
-    assert seen[0].align_width == 144 and seen[0].refine_finest_level == 0
+    assert seen[0].align_width == 144 and seen[0].refine_finest_level == 1
+    assert seen[0].refine_full_size_iterations == 5
     assert seen[0].keyframe_max_flow_px == 0.0 and seen[0].slow_blur_px == 2.5
 
 

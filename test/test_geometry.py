@@ -65,6 +65,17 @@ def test_pose_vec_round_trip_and_inverse():
     assert torch.allclose(geometry.invert_pose(mat), torch.linalg.inv(mat), atol=1e-6)
 
 
+def test_one_increment_in_python_floats_equals_the_batched_exponential():
+    vecs = torch.cat([torch.randn(50, 3), torch.randn(50, 3) * 0.5], dim=-1).double()
+    vecs[0, 3:] = 0.0
+    vecs[1, 3:] = torch.tensor([3e-5, -2e-5, 1e-5])  # below the small-angle threshold
+    vecs[2, 3:] = torch.tensor([2.0, -1.5, 0.5])
+    for vec in vecs:
+        one = geometry.increment_to_mat(vec)
+        assert one.dtype == torch.float64
+        assert torch.allclose(one, geometry.pose_vec_to_mat(vec), atol=1e-12)
+
+
 def test_compose_is_associative_chain():
     a, b, c = (geometry.pose_vec_to_mat(torch.randn(6, dtype=torch.float64)) for _ in range(3))
     left = geometry.compose(geometry.compose(a, b), c)

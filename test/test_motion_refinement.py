@@ -58,6 +58,48 @@ def test_recovers_the_true_motion_from_a_perturbed_start(pairs):
         assert end_r < 2e-3 and end_r < start_r / 5
 
 
+def test_a_couple_of_full_size_steps_after_the_coarse_levels_recover_the_motion(
+    pairs, monkeypatch
+):
+    """``full_size_iterations`` caps the full-size level only, and two steps there suffice."""
+    widths = []
+    original = motion_refinement._gauss_newton_step
+
+    def counting(source, *args):
+        widths.append(source.shape[-1])
+        return original(source, *args)
+
+    monkeypatch.setattr(motion_refinement, "_gauss_newton_step", counting)
+    generator = torch.Generator().manual_seed(1)
+    config = RefinementConfig(full_size_iterations=2)
+    for previous, current, depth, k, truth in pairs:
+        noise = torch.cat([torch.randn(3, generator=generator) * 0.15,
+                           torch.randn(3, generator=generator) * 0.02])  # fmt: skip
+        start = pose_vec_to_mat(noise) @ truth
+        widths.clear()
+        result = refine_motion(previous, current, depth, start, k, config)
+        full = previous.shape[-1]
+        assert widths.count(full) == 2 and widths.count(full // 2) > 2
+        end_t, end_r = _error(result.motion, truth)
+        assert result.kept and end_t < 0.05 and end_r < 2e-3
+    with pytest.raises(ValueError, match="full_size_iterations"):
+        RefinementConfig(full_size_iterations=-2)
+
+
+def test_the_covariance_is_read_at_half_size_while_full_size_steps_refine_the_motion(pairs):
+    """The factors were calibrated at half size: a full-size finish must not change ``H``."""
+    previous, current, depth, k, truth = pairs[1]
+    start = pose_vec_to_mat(torch.tensor([0.05, -0.02, 0.1, 0.002, -0.004, 0.001])) @ truth
+    full = refine_motion(previous, current, depth, start, k, RefinementConfig(finest_level=0))
+    half = refine_motion(previous, current, depth, start, k, RefinementConfig(finest_level=1))
+    assert torch.equal(full.normal_matrix, half.normal_matrix)
+    assert full.residual_variance == half.residual_variance
+    assert torch.equal(full.depth_sensitivity, half.depth_sensitivity)
+    assert not torch.equal(full.motion, half.motion)
+    single = RefinementConfig(levels=1)  # no coarser level: read where the steps ran
+    assert refine_motion(previous, current, depth, start, k, single).normal_matrix is not None
+
+
 def test_keeps_the_start_unless_the_photometric_error_falls(pairs):
     previous, current, depth, k, truth = pairs[0]
     cfg = RefinementConfig()
@@ -196,7 +238,9 @@ def test_the_depth_sensitivity_predicts_the_spread_a_noisy_disparity_causes(pair
     of the depth or a missing ``R`` puts it off by far more.
     """
     previous, current, depth, k, truth = pairs[1]
-    config = RefinementConfig(finest_level=0)  # the level the noise is drawn at
+    # One full-size level: the covariance is read at the level the noise is drawn at (with
+    # coarser levels it is read at half size, where averaging shrinks the noise).
+    config = RefinementConfig(levels=1)
     fx_baseline, sigma_d = float(k[0, 0]) * 0.54, 0.3
     clean = refine_motion(previous, current, depth, truth, k, config)
     generator = torch.Generator().manual_seed(2)

@@ -104,6 +104,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "refine_iterations",
         "refine_levels",
         "refine_finest_level",
+        "refine_full_size_iterations",
         "stereo_depth",
         "stereo_matcher",
         "try_last_motion",

@@ -214,6 +214,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the last refinement level aligned (default: the odometer's; 0 = full size)",
     )
     parser.add_argument(
+        "--refine-full-size-iterations",
+        type=int_in_range(-1),
+        help="Gauss-Newton iterations at full size (default: the odometer's; -1 = as the others)",
+    )
+    parser.add_argument(
         "--no-stereo-depth",
         action="store_true",
         help="the network's depth alone, without the odometer's stereo depth fusion",
@@ -238,6 +243,7 @@ def run(args: argparse.Namespace) -> int:
     given = {
         "refine_iterations": args.refine_iterations,
         "refine_finest_level": args.refine_finest_level,
+        "refine_full_size_iterations": args.refine_full_size_iterations,
         "keyframe_max_flow_px": args.keyframe_max_flow_px,
         "refine_depth_noise_px": args.refine_depth_noise_px,
         "slow_blur_px": args.slow_blur_px,

@@ -116,9 +116,17 @@ class NodeSettings:
         default=3, **_doc("pyramid levels of the motion refinement", (1, 8), live=True)
     )
     refine_finest_level: int = field(
-        default=1,
+        default=0,
         **_doc(
             "last refinement level: 0 = full size, 1 = half size (faster)", (0, 7), live=True
+        ),
+    )
+    refine_full_size_iterations: int = field(
+        default=2,
+        **_doc(
+            "refinement iterations at full size after the coarser levels; -1 = as the others",
+            (-1, 1000),
+            live=True,
         ),
     )
     stereo_depth: bool = field(
@@ -196,13 +204,13 @@ class NodeSettings:
         **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait", live=True),
     )
     covariance_scale: float = field(
-        default=0.5,
+        default=0.63,
         **_doc(
             "factor on sigma^2 H^-1, the refinement's step covariance", (1e-6, 1e6), live=True
         ),
     )
     covariance_disparity_stddev_px: float = field(
-        default=2.9,
+        default=1.9,
         **_doc(
             "stereo disparity noise, px, propagated into the step covariance",
             (0.0, 100.0),
@@ -210,7 +218,7 @@ class NodeSettings:
         ),
     )
     covariance_decorrelation: float = field(
-        default=0.06,
+        default=0.015,
         **_doc(
             "share of each axis's variance added independently to the step covariance",
             (0.0, 10.0),
@@ -375,6 +383,7 @@ class NodeSettings:
             refine_iterations=self.refine_iterations,
             refine_levels=self.refine_levels,
             refine_finest_level=self.refine_finest_level,
+            refine_full_size_iterations=self.refine_full_size_iterations,
             stereo_depth=self.stereo_depth,
             stereo_matcher=self.stereo_matcher,
             try_last_motion=self.try_last_motion,

@@ -32,8 +32,7 @@ import torch.nn.functional as F
 
 from sganvo_ros.geometry import (
     backproject,
-    inverse_warp,
-    pose_vec_to_mat,
+    increment_to_mat,
     scale_intrinsics,
 )
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
@@ -48,6 +47,10 @@ class RefinementConfig:
     iterations: int = 20  # per pyramid level; most frames converge in fewer
     levels: int = 3  # pyramid levels, each half the size of the one below
     finest_level: int = 0  # the last level aligned: 0 = full size, 1 = half size (faster)
+    # Iterations at full size (level 0) when coarser levels ran before it; -1 = ``iterations``.
+    # The coarser levels have made the large moves: a couple of full-size steps add the
+    # precision, and more of them cost time and fit the image noise.
+    full_size_iterations: int = -1
     huber_delta: float = 0.04  # grey-level residual (images in [0, 1]) where weights fall off
     max_depth_m: float = 60.0  # farther pixels constrain rotation only weakly; leave them out
     damping: float = 1e-4  # Levenberg-Marquardt damping, relative to the Hessian diagonal
@@ -67,6 +70,10 @@ class RefinementConfig:
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.levels < 1 or not 0 <= self.finest_level < self.levels:
             raise ValueError(f"refinement needs iterations >= 0 and levels >= 1, got {self}")
+        if self.full_size_iterations < -1:
+            raise ValueError(
+                f"refinement full_size_iterations must be -1 (as iterations) or >= 0, got {self}"
+            )
         if not (self.depth_noise_px >= 0 and self.intensity_noise > 0):
             raise ValueError(
                 f"refinement needs depth_noise_px >= 0 and intensity_noise > 0, got {self}"
@@ -152,8 +159,9 @@ class RefinementResult:
     start_cost: float  # of the start; inf when no pixel of it overlaps the previous image
     end_cost: float  # of the refined motion, kept or not (= start_cost when turned off)
     residual: float  # mean |I_t - I_{t-1}(warp)| in [0, 1] under ``motion``; inf: no overlap
-    # The last Gauss-Newton step's undamped normal matrix J^T W J [6, 6] of the perturbation
-    # ``exp([rho, phi]) T``, and the weighted residual variance there: what the covariance
+    # The undamped normal matrix J^T W J [6, 6] of the perturbation ``exp([rho, phi]) T``
+    # at the last Gauss-Newton step below full size (at full size when none ran there:
+    # :func:`_covariance_step`), and the weighted residual variance there: what the covariance
     # of a kept refinement is made of (:mod:`sganvo_ros.vo.covariance`). None when no step ran.
     # On blurred images the variance is counted once per pixel the blur makes a residual's
     # noise share (:func:`blurred_noise_area`), since ``H`` counts every pixel as independent.
@@ -167,6 +175,64 @@ class RefinementResult:
     depth_sensitivity: torch.Tensor | None = None
 
 
+@dataclass(frozen=True)
+class _Projection:
+    """Where the current frame's points land in the previous image, and what is seen there."""
+
+    sampled: torch.Tensor  # [C, N] the source's channels at the projected pixels
+    valid: torch.Tensor  # [N] bool: inside the image and in front of the camera
+    xn: torch.Tensor  # [N] normalised image coordinates x / z, y / z and 1 / z
+    yn: torch.Tensor
+    inv_z: torch.Tensor
+
+
+def _project_points(
+    source: torch.Tensor, points: torch.Tensor, t_prev_cur: torch.Tensor, intrinsics: torch.Tensor
+) -> _Projection:
+    """Move ``points`` ``[3, N]`` by ``t_prev_cur`` and sample ``source`` ``[1, C, H, W]`` there.
+
+    Bilinear, as :func:`~sganvo_ros.geometry.inverse_warp` samples: the cost and the
+    Gauss-Newton steps see the same warp.
+    """
+    _, channels, height, width = source.shape
+    rotation = t_prev_cur[:3, :3].to(points.dtype)
+    translation = t_prev_cur[:3, 3:].to(points.dtype)
+    x, y, z = rotation @ points + translation
+    inv_z = 1.0 / z.clamp_min(_MIN_DEPTH)
+    xn, yn = x * inv_z, y * inv_z
+    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
+    u, v = fx * xn + cx, fy * yn + cy
+    grid = torch.stack([u * (2.0 / (width - 1)) - 1.0, v * (2.0 / (height - 1)) - 1.0], dim=-1)
+    sampled = F.grid_sample(
+        source, grid.view(1, 1, -1, 2), mode="bilinear", padding_mode="border",
+        align_corners=True,
+    ).view(channels, -1)  # fmt: skip
+    valid = (u > -_BORDER_PX) & (u < width - 1 + _BORDER_PX)
+    valid &= (v > -_BORDER_PX) & (v < height - 1 + _BORDER_PX)
+    valid &= z > _MIN_DEPTH
+    return _Projection(sampled, valid, xn, yn, inv_z)
+
+
+def _points_photometric(
+    previous: torch.Tensor,
+    points: torch.Tensor,
+    target: torch.Tensor,
+    t_prev_cur: torch.Tensor,
+    intrinsics: torch.Tensor,
+    config: RefinementConfig,
+) -> tuple[float, float]:
+    """:func:`_photometric` of pixels gathered by :func:`_level_points` (``previous`` grey)."""
+    projection = _project_points(previous, points, t_prev_cur, intrinsics)
+    valid = projection.valid
+    count = int(valid.sum())
+    if count == 0:
+        return math.inf, math.inf  # nothing of the current frame lands in the previous one
+    residual = (projection.sampled[0] - target).abs()[valid]
+    delta = config.huber_delta
+    cost = torch.where(residual < delta, 0.5 * residual**2, delta * (residual - 0.5 * delta))
+    return float(cost.sum()) / count, float(residual.sum()) / count
+
+
 def _photometric(
     previous: torch.Tensor,
     current: torch.Tensor,
@@ -176,19 +242,8 @@ def _photometric(
     config: RefinementConfig,
 ) -> tuple[float, float]:
     """``(mean Huber cost, mean absolute residual)`` over valid pixels; inf, inf when none."""
-    pose = t_prev_cur[None].to(depth.dtype)
-    usable = depth < config.max_depth_m  # also false for the inf of unmeasured pixels
-    warped, valid = inverse_warp(
-        _grey(previous), torch.where(usable, depth, 1.0), pose, intrinsics[None]
-    )
-    valid = valid * usable.to(valid.dtype)
-    count = float(valid.sum())
-    if count == 0:
-        return math.inf, math.inf  # nothing of the current frame lands in the previous one
-    residual = (warped - _grey(current)).abs()
-    delta = config.huber_delta
-    cost = torch.where(residual < delta, 0.5 * residual**2, delta * (residual - 0.5 * delta))
-    return float((cost * valid).sum()) / count, float((residual * valid).sum()) / count
+    points, target = _level_points(depth, _grey(current), intrinsics, config)
+    return _points_photometric(_grey(previous), points, target, t_prev_cur, intrinsics, config)
 
 
 def photometric_error(
@@ -254,27 +309,15 @@ def _gauss_newton_step(
     the image get a zero weight instead of being gathered out: the sums are the same, and
     the step is a few dozen whole-array operations, which is what its time is spent on.
     """
-    _, _, height, width = source.shape
-    rotation = t_prev_cur[:3, :3].to(points.dtype)
-    translation = t_prev_cur[:3, 3:].to(points.dtype)
-    x, y, z = rotation @ points + translation
-    in_front = z > _MIN_DEPTH
-    inv_z = 1.0 / z.clamp_min(_MIN_DEPTH)
-    xn, yn = x * inv_z, y * inv_z
-    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
-    u, v = fx * xn + cx, fy * yn + cy
-    grid = torch.stack([u * (2.0 / (width - 1)) - 1.0, v * (2.0 / (height - 1)) - 1.0], dim=-1)
-    warped = F.grid_sample(
-        source, grid.view(1, 1, -1, 2), mode="bilinear", padding_mode="border",
-        align_corners=True,
-    ).view(3, -1)  # fmt: skip
-    inside = (u > -_BORDER_PX) & (u < width - 1 + _BORDER_PX)
-    inside &= (v > -_BORDER_PX) & (v < height - 1 + _BORDER_PX)
-    valid = inside & in_front
+    projection = _project_points(source, points, t_prev_cur, intrinsics)
+    valid = projection.valid
     count = int(valid.sum())
     if count < 60:
         return None
-    intensity, gx, gy = warped
+    xn, yn, inv_z = projection.xn, projection.yn, projection.inv_z
+    fx, fy = intrinsics[0, 0], intrinsics[1, 1]
+    rotation = t_prev_cur[:3, :3].to(points.dtype)
+    intensity, gx, gy = projection.sampled
     a, b = gx * fx, gy * fy
     s = -(a * xn + b * yn)
     # d(intensity)/d(delta) for T <- exp(delta) T: the image gradient times the projection's
@@ -298,7 +341,7 @@ def _gauss_newton_step(
     if not torch.isfinite(delta).all():
         return None
     variance = float((weight * residual**2).sum()) / (count - 6)
-    update = pose_vec_to_mat(delta)
+    update = increment_to_mat(delta)
     return _Step(update, normal_matrix, variance, jacobian, weight, rotation, points)
 
 
@@ -315,6 +358,26 @@ def _level_points(
     points = backproject(torch.where(usable, depth, 0.0), intrinsics[None])[0]
     keep = usable.flatten()
     return points[:, keep], target.flatten()[keep]
+
+
+def _level_iterations(level: int, config: RefinementConfig) -> int:
+    """Gauss-Newton iterations at ``level``: ``full_size_iterations`` at a refined full size."""
+    if level == 0 and config.levels > 1 and config.full_size_iterations >= 0:
+        return config.full_size_iterations
+    return config.iterations
+
+
+def _covariance_step(last_steps: dict[int, _Step]) -> _Step | None:
+    """Return the step to read the covariance at: the last one below full size, if any ran.
+
+    The covariance's factors were calibrated at half size. A full-size ``H`` counts four
+    times the pixels for about the same independent information (neighbouring pixels share
+    their noise through the image's own blur, the interpolation and the matcher's block):
+    read there, the covariance came out about six times too sure
+    (``docs/odometer_accuracy.md``). The full-size steps still refine the motion.
+    """
+    coarser = [level for level in last_steps if level > 0]
+    return last_steps[min(coarser)] if coarser else last_steps.get(0)
 
 
 def _best_start(
@@ -368,9 +431,13 @@ def refine_motion(
     if config.blur_px > 0:
         previous_grey = gaussian_blur(previous_grey, config.blur_px)
         current_grey = gaussian_blur(current_grey, config.blur_px)
-    start_cost, start_residual = _photometric(
-        previous_grey, current_grey, depth, t_prev_cur, intrinsics, config
-    )
+    # The full-size pixels with a depth, gathered once: the costs' and level 0's.
+    full_size = _level_points(depth, current_grey, intrinsics, config)
+
+    def cost(motion: torch.Tensor) -> tuple[float, float]:
+        return _points_photometric(previous_grey, *full_size, motion, intrinsics, config)
+
+    start_cost, start_residual = cost(t_prev_cur)
     if config.iterations == 0:
         return RefinementResult(t_prev_cur, False, start_cost, start_cost, start_residual)
     sources = []
@@ -382,34 +449,34 @@ def refine_motion(
     estimate = _best_start(
         [t_prev_cur, *alternatives], sources[-1], targets[-1], depths[-1], intrinsics, config
     ).double()  # float64, so composing increments keeps R orthonormal
-    last: _Step | None = None
+    last_steps: dict[int, _Step] = {}  # each level's last step
     for level in reversed(range(config.finest_level, config.levels)):
         scale = 0.5**level
         k_level = scale_intrinsics(intrinsics, scale, scale)
-        points, target = _level_points(depths[level], targets[level], k_level, config)
-        for _ in range(config.iterations):
+        if level == 0:
+            points, target = full_size
+        else:
+            points, target = _level_points(depths[level], targets[level], k_level, config)
+        for _ in range(_level_iterations(level, config)):
             step = _gauss_newton_step(
                 sources[level], target, points, estimate, k_level, config, fx_baseline
             )
             if step is None:
                 break
-            last = step
+            last_steps[level] = step
             estimate = step.update @ estimate
             moved = (step.update - torch.eye(4, dtype=step.update.dtype)).abs().max()
             if moved < config.converged:
                 break
-    end_cost, end_residual = _photometric(
-        previous_grey, current_grey, depth, estimate, intrinsics, config
-    )
+    end_cost, end_residual = cost(estimate)
+    last = _covariance_step(last_steps)
     normal_matrix = None if last is None else last.normal_matrix
     noise_area = blurred_noise_area(config.blur_px)
     variance = None if last is None else last.residual_variance * noise_area
     sensitivity = None if last is None else last.depth_sensitivity()
     if config.try_still:
         still = torch.eye(4, dtype=estimate.dtype) if still is None else still.to(estimate)
-        still_cost, still_residual = _photometric(
-            previous_grey, current_grey, depth, still, intrinsics, config
-        )
+        still_cost, still_residual = cost(still)
         if still_cost < min(end_cost, start_cost):
             estimate, end_cost, end_residual = still, still_cost, still_residual
     if end_cost < start_cost:

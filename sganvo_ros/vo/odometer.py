@@ -114,9 +114,12 @@ class OdometerConfig:
     covariance composes the steps' along the chain since the reset.
 
     ``refine_iterations`` / ``refine_levels`` / ``refine_finest_level``: Gauss-Newton
-    iterations per pyramid level, pyramid levels, and the last level aligned (1 = half size,
-    which keeps a 2-core CPU at 10 frames/s; 0 = full size, a little more accurate) of the
-    photometric motion refinement; 0 iterations = the raw network. ``try_last_motion``: the
+    iterations per pyramid level, pyramid levels, and the last level aligned (0 = full size,
+    the default; 1 = half size, faster and less accurate) of the photometric motion
+    refinement; 0 iterations = the raw network. ``refine_full_size_iterations``: the
+    iterations at full size, after the coarser levels (-1 = ``refine_iterations``; the
+    default 2 is as accurate as 20 there, at a third of the cost: ``docs/odometer_accuracy.md``).
+    ``try_last_motion``: the
     refinement may start from the last frame's motion instead of the network's, whichever
     explains the images better (beyond the paper: a constant-velocity guess, as DSO makes).
     ``refine_on_measured``: with stereo fusion, align under the pixels stereo measured alone
@@ -158,7 +161,8 @@ class OdometerConfig:
     reset_every: int = -1
     refine_iterations: int = 20
     refine_levels: int = 3
-    refine_finest_level: int = 1
+    refine_finest_level: int = 0
+    refine_full_size_iterations: int = 2
     try_last_motion: bool = True
     refine_on_measured: bool = True
     align_width: int = 0
@@ -172,9 +176,9 @@ class OdometerConfig:
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
-    covariance_scale: float = 0.5  # all three fitted by bench/covariance_consistency.py
-    covariance_disparity_stddev_px: float = 2.9  # px of the aligned view, an effective noise
-    covariance_decorrelation: float = 0.06
+    covariance_scale: float = 0.63  # all three fitted by bench/covariance_consistency.py
+    covariance_disparity_stddev_px: float = 1.9  # px of the aligned view, an effective noise
+    covariance_decorrelation: float = 0.015
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
@@ -233,6 +237,7 @@ class OdometerConfig:
             iterations=self.refine_iterations,
             levels=self.refine_levels,
             finest_level=self.refine_finest_level,
+            full_size_iterations=self.refine_full_size_iterations,
         )
 
     def depth_noise_px(self, fx_baseline_px: float) -> float:
