@@ -118,9 +118,9 @@ class OdometerConfig:
     the default; 1 = half size, faster and less accurate) of the photometric motion
     refinement; 0 iterations = the raw network. ``refine_full_size_iterations``: the
     iterations at full size, after the coarser levels (-1 = ``refine_iterations``; the
-    default 2 is as accurate as 20 there, at a third of the cost: ``docs/odometer_accuracy.md``).
-    ``try_last_motion``: the
-    refinement may start from the last frame's motion instead of the network's, whichever
+    default 2 is as accurate as 20 there, for a fraction of the time:
+    ``docs/odometer_accuracy.md``). ``try_last_motion``: the refinement may start from the
+    last frame's motion instead of the network's, whichever
     explains the images better (beyond the paper: a constant-velocity guess, as DSO makes).
     ``refine_on_measured``: with stereo fusion, align under the pixels stereo measured alone
     (as feature VO trusts only triangulated points), not under the network's fill between
