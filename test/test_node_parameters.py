@@ -73,6 +73,11 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
     [
         ("stereo_depth", False, lambda node: node.odometer.stereo_fusion is None),
         ("refine_levels", 2, lambda node: node.odometer.refinement.levels == 2),
+        (
+            "refine_full_size_iterations",
+            5,
+            lambda node: node.odometer.refinement.full_size_iterations == 5,
+        ),
         ("try_last_motion", False, lambda node: not node.odometer.config.try_last_motion),
         ("refine_on_measured", False, lambda node: not node.odometer.config.refine_on_measured),
         ("stereo_matcher", "block", lambda node: node.odometer.config.stereo_matcher == "block"),
