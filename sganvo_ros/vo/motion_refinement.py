@@ -383,18 +383,17 @@ def _covariance_step(last_steps: dict[int, _Step]) -> _Step | None:
 def _best_start(
     guesses: list[torch.Tensor],
     source: torch.Tensor,
-    target: torch.Tensor,
-    depth: torch.Tensor,
     intrinsics: torch.Tensor,
+    points: torch.Tensor,
+    target: torch.Tensor,
     config: RefinementConfig,
 ) -> torch.Tensor:
-    """Return the cheapest guess at the coarsest level (``source``: that level's stack)."""
+    """Return the cheapest guess at the coarsest level (its stack, intrinsics and pixels)."""
     if len(guesses) == 1:
         return guesses[0]
-    scale = 0.5 ** (config.levels - 1)
-    k_level = scale_intrinsics(intrinsics, scale, scale)
     costs = [
-        _photometric(source[:, :1], target, depth, guess, k_level, config)[0] for guess in guesses
+        _points_photometric(source[:, :1], points, target, guess, intrinsics, config)[0]
+        for guess in guesses
     ]
     return guesses[min(range(len(guesses)), key=costs.__getitem__)]
 
@@ -446,17 +445,23 @@ def refine_motion(
         sources.append(torch.cat([image, gx, gy], dim=1))
     targets = _pyramid(current_grey, config.levels)
     depths = _depth_pyramid(depth, config.levels)
+    gathered = {0: full_size}
+
+    def level_pixels(level: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Return the level's intrinsics and its pixels with a depth, gathered once."""
+        scale = 0.5**level
+        k_level = scale_intrinsics(intrinsics, scale, scale)
+        if level not in gathered:
+            gathered[level] = _level_points(depths[level], targets[level], k_level, config)
+        return k_level, *gathered[level]
+
+    coarsest = config.levels - 1
     estimate = _best_start(
-        [t_prev_cur, *alternatives], sources[-1], targets[-1], depths[-1], intrinsics, config
+        [t_prev_cur, *alternatives], sources[coarsest], *level_pixels(coarsest), config
     ).double()  # float64, so composing increments keeps R orthonormal
     last_steps: dict[int, _Step] = {}  # each level's last step
     for level in reversed(range(config.finest_level, config.levels)):
-        scale = 0.5**level
-        k_level = scale_intrinsics(intrinsics, scale, scale)
-        if level == 0:
-            points, target = full_size
-        else:
-            points, target = _level_points(depths[level], targets[level], k_level, config)
+        k_level, points, target = level_pixels(level)
         for _ in range(_level_iterations(level, config)):
             step = _gauss_newton_step(
                 sources[level], target, points, estimate, k_level, config, fx_baseline
