@@ -41,7 +41,8 @@ from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TRAJECTORY = ROOT.parent / "shared" / "data" / "kitti_odometry_gt_poses" / "10.txt"
 # the means added one by one: each row has those of the rows above it
-_HALF_SIZE = {"refine_finest_level": 1}
+_PARABOLA = {"stereo_subpixel_iterations": 0}  # the matcher's own sub-pixel disparities
+_HALF_SIZE = {"refine_finest_level": 1, **_PARABOLA}
 _BEFORE = {
     "try_last_motion": False, "refine_on_measured": False, "keyframe_max_flow_px": 0.0,
     **_HALF_SIZE,
@@ -67,7 +68,8 @@ STAGES = {
         **_FRAME_TO_FRAME
     ),
     "+ aligned against a keyframe (the default before)": OdometerConfig(**_HALF_SIZE),
-    "+ finished at full size by two steps (the node's default)": OdometerConfig(),
+    "+ finished at full size by two steps (the default before)": OdometerConfig(**_PARABOLA),
+    "+ sub-pixel disparities refined on the pair (the node's default)": OdometerConfig(),
     "the node's default, twenty steps at full size": OdometerConfig(
         refine_full_size_iterations=-1
     ),

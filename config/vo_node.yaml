@@ -66,6 +66,9 @@
                               # KITTI's 130), where it gives the better motion; semi-global on
                               # a narrow one (a ZED's 30), where it wins on motion and depth
                               # (docs/odometer_accuracy.md)
+    stereo_subpixel_iterations: 1  # [live, 0..10] Gauss-Newton steps that refine each stereo
+                              # match below a pixel on the pair itself; 0 = the matcher's own
+                              # interpolation, whose bias made every step about 0.6 % short
     try_last_motion: true     # [live] the refinement may start from the last frame's motion
                               # where it explains the images better than the network's
     refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under
@@ -108,8 +111,8 @@
     # fixed deviations below, multiplied by max(1, stereo residual / stereo_residual_reference)
     # (the mean |I_left - I_right warped|, intensities in [0, 1]).
     covariance_scale: 0.63               # [1e-6, 1e6]
-    covariance_disparity_stddev_px: 1.9  # [0, 100]
-    covariance_decorrelation: 0.015      # [0, 10]
+    covariance_disparity_stddev_px: 1.7  # [0, 100]
+    covariance_decorrelation: 0.03       # [0, 10]
     step_translation_stddev: 0.05   # [1e-6, 100] m per frame, fallback
     step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame, fallback
     stereo_residual_reference: 0.1  # [1e-6, 1]

@@ -197,3 +197,19 @@ def test_a_refinement_level_beyond_the_pyramid_is_one_error_line(inputs, tmp_pat
     assert main(args + ["--refine-finest-level", "7", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ")
+
+
+def test_threads_sets_the_libraries_thread_counts(inputs, tmp_path, monkeypatch):
+    checkpoint, root, _ = inputs
+    import cv2
+    import torch
+
+    calls = []
+    monkeypatch.setattr(torch, "set_num_threads", lambda n: calls.append(("torch", n)))
+    monkeypatch.setattr(cv2, "setNumThreads", lambda n: calls.append(("cv2", n)))
+    args = ["run", "--checkpoint", str(checkpoint), "--bag", str(root), "--sequence", "00"]
+    assert main(args + ["--threads", "1", "--out", str(tmp_path / "out")]) == 0
+    assert calls == [("torch", 1), ("cv2", 1)]
+    calls.clear()
+    assert main(args + ["--out", str(tmp_path / "out2")]) == 0
+    assert calls == []  # 0, the default, leaves the libraries' own choice

@@ -232,12 +232,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--align", choices=ALIGNMENTS, default="none", help="trajectory alignment before scoring"
     )
+    parser.add_argument(
+        "--threads",
+        type=int_in_range(0),
+        default=0,
+        help="torch and OpenCV threads (default 0: all cores; 1 beside other busy work)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the odometer over the source, write the outputs and print the scores."""
+    import cv2
+    import torch
+
     from sganvo_ros.vo.odometer import Odometer, OdometerConfig  # torch only here
 
+    if args.threads:  # all cores' spinning threads beside another busy process cost 10x
+        torch.set_num_threads(args.threads)
+        cv2.setNumThreads(args.threads)
     name = args.bag.stem if args.sequence is None else f"{args.bag.name}_{args.sequence}"
     out = args.out or Path("runs") / f"eval_{name}"
     given = {

@@ -137,6 +137,14 @@ class NodeSettings:
         default=AUTO_MATCHER,
         **_doc("stereo matcher: auto (by fx * baseline), block or semi-global", live=True),
     )
+    stereo_subpixel_iterations: int = field(
+        default=1,
+        **_doc(
+            "Gauss-Newton steps refining each stereo match below a pixel; 0 = the matcher's own",
+            (0, 10),
+            live=True,
+        ),
+    )
     try_last_motion: bool = field(
         default=True,
         **_doc("the refinement may start from the last frame's motion (sharp turns)", live=True),
@@ -210,7 +218,7 @@ class NodeSettings:
         ),
     )
     covariance_disparity_stddev_px: float = field(
-        default=1.9,
+        default=1.7,
         **_doc(
             "stereo disparity noise, px, propagated into the step covariance",
             (0.0, 100.0),
@@ -218,7 +226,7 @@ class NodeSettings:
         ),
     )
     covariance_decorrelation: float = field(
-        default=0.015,
+        default=0.03,
         **_doc(
             "share of each axis's variance added independently to the step covariance",
             (0.0, 10.0),
@@ -386,6 +394,7 @@ class NodeSettings:
             refine_full_size_iterations=self.refine_full_size_iterations,
             stereo_depth=self.stereo_depth,
             stereo_matcher=self.stereo_matcher,
+            stereo_subpixel_iterations=self.stereo_subpixel_iterations,
             try_last_motion=self.try_last_motion,
             refine_on_measured=self.refine_on_measured,
             align_width=self.align_width,

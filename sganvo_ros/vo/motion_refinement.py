@@ -93,6 +93,10 @@ class RefinementConfig:
 
 _MIN_DEPTH = 1e-3  # metres: points closer to the camera count as behind it (as in ``project``)
 _BORDER_PX = 1e-3  # round-off at the image border must not invalidate a pixel
+# Costs this close are a tie, and a tie goes to standing still: the float32 warp of two
+# identical images leaves residuals of about 1e-6 (a 4000th of a grey level), so a motion
+# of a micrometre can "beat" the identity by less than that
+_STILL_COST_TIE = 1e-12
 
 
 def _grey(image: torch.Tensor) -> torch.Tensor:
@@ -482,7 +486,7 @@ def refine_motion(
     if config.try_still:
         still = torch.eye(4, dtype=estimate.dtype) if still is None else still.to(estimate)
         still_cost, still_residual = cost(still)
-        if still_cost < min(end_cost, start_cost):
+        if still_cost <= min(end_cost, start_cost) + _STILL_COST_TIE:
             estimate, end_cost, end_residual = still, still_cost, still_residual
     if end_cost < start_cost:
         return RefinementResult(

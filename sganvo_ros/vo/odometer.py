@@ -69,6 +69,7 @@ from sganvo_ros.vo.motion_refinement import (
 )
 from sganvo_ros.vo.network_input import InputFit, check_input_fit
 from sganvo_ros.vo.stereo_depth import (
+    AUTO_BLOCK_MIN_FX_BASELINE_PX,
     AUTO_MATCHER,
     MATCHER_CHOICES,
     StereoDepthConfig,
@@ -150,6 +151,9 @@ class OdometerConfig:
     matcher, ``block`` (faster, and the better motion on a wide pair), ``semi-global`` (a
     denser depth; the better motion on a narrow pair) or ``auto`` (the default: by the rig,
     :func:`~sganvo_ros.vo.stereo_depth.auto_matcher`); ``docs/odometer_accuracy.md``.
+    ``stereo_subpixel_iterations``: Gauss-Newton steps that refine each matched disparity
+    to a fraction of a pixel on the pair itself (0 = the matcher's own interpolation, whose
+    bias made every step short; :mod:`sganvo_ros.vo.subpixel_disparity`).
 
     Lost tracking (``inf`` turns a test off): ``lost_stereo_residual`` and
     ``lost_photometric_residual`` bound the mean absolute stereo and temporal residuals
@@ -171,14 +175,15 @@ class OdometerConfig:
     slow_blur_px: float = 1.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
+    stereo_subpixel_iterations: int = 1
     input_fit: str = "crop"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
     covariance_scale: float = 0.63  # all three fitted by bench/covariance_consistency.py
-    covariance_disparity_stddev_px: float = 1.9  # px of the aligned view, an effective noise
-    covariance_decorrelation: float = 0.015
+    covariance_disparity_stddev_px: float = 1.7  # px of the aligned view, an effective noise
+    covariance_decorrelation: float = 0.03
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
@@ -212,6 +217,7 @@ class OdometerConfig:
                 f"stereo matcher must be one of {MATCHER_CHOICES}, got {self.stereo_matcher!r}"
             )
         check_input_fit(self.input_fit)
+        self.stereo(AUTO_BLOCK_MIN_FX_BASELINE_PX)  # validates the stereo fields
         positive = {
             "default_baseline": self.default_baseline,
             "step_translation_stddev": self.step_translation_stddev,
@@ -255,7 +261,9 @@ class OdometerConfig:
         matcher = self.stereo_matcher
         if matcher == AUTO_MATCHER:
             matcher = auto_matcher(fx_baseline_px)
-        return StereoDepthConfig(matcher=matcher)
+        return StereoDepthConfig(
+            matcher=matcher, subpixel_iterations=self.stereo_subpixel_iterations
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)

@@ -9,6 +9,10 @@ the network guesses from one image. So, beyond the paper, each frame's disparity
   pixels, or semi-global matching (StereoSGBM, 3-way, ``matcher: semi-global``), which also
   propagates matches into weak texture; the images are padded on the left by the search
   range first, so the left border band, where the right camera sees less, is matched too;
+* each match's fraction of a pixel refined on the pair itself: one Gauss-Newton step of the
+  intensities over a 9x9 window, the block matcher's block
+  (:mod:`sganvo_ros.vo.subpixel_disparity`); the matchers' own parabola through the block
+  costs put far points about 1 % too near;
 * elsewhere (texture-free walls, occlusions), the network's disparity times the geometric
   mean of ``d_stereo / d_network`` over the measured pixels of a ``fill_window`` box around
   it: the network gives the shape, the nearby measurements its scale.
@@ -33,6 +37,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sganvo_ros.vo.subpixel_disparity import refine_disparity
+
 _SGBM_SCALE = 16.0  # OpenCV returns fixed-point disparities with 4 fractional bits
 MATCHERS = ("block", "semi-global")
 AUTO_MATCHER = "auto"
@@ -47,6 +53,8 @@ AUTO_BLOCK_MIN_FX_BASELINE_PX = 60.0
 def auto_matcher(fx_baseline_px: float) -> str:
     """Return the matcher ``auto`` takes for a rig: block for wide pairs, else semi-global."""
     return "block" if fx_baseline_px >= AUTO_BLOCK_MIN_FX_BASELINE_PX else "semi-global"
+
+
 # Each matcher's block side when the config names none: 5 px keeps SGBM's smoothing local,
 # while plain block matching, with no smoothing at all, needs 9 px to match reliably.
 _DEFAULT_BLOCK_SIZE = {"block": 9, "semi-global": 5}
@@ -60,7 +68,9 @@ class StereoDepthConfig:
     side (px), None for the matcher's own; ``uniqueness_ratio``: percent margin the best
     match must win by; ``fill_window``: odd side (px) of the box whose measured pixels set
     the network's scale where nothing was measured; ``min_disparity_px``: matches below it
-    (260 m at KITTI's 416-pixel network width) count as unmeasured.
+    (260 m at KITTI's 416-pixel network width) count as unmeasured; ``subpixel_iterations``:
+    Gauss-Newton steps of :func:`~sganvo_ros.vo.subpixel_disparity.refine_disparity` on
+    each match (0 = the matcher's own parabola), over ``subpixel_window`` (odd, px).
     """
 
     matcher: str = "semi-global"
@@ -68,11 +78,13 @@ class StereoDepthConfig:
     uniqueness_ratio: int = 10
     fill_window: int = 31
     min_disparity_px: float = 0.5
+    subpixel_iterations: int = 1
+    subpixel_window: int = 9
 
     def __post_init__(self) -> None:
         if self.matcher not in MATCHERS:
             raise ValueError(f"stereo matcher must be one of {MATCHERS}, got {self.matcher!r}")
-        for name in ("block_size", "fill_window"):
+        for name in ("block_size", "fill_window", "subpixel_window"):
             value = getattr(self, name)
             if name == "block_size" and value is None:
                 continue
@@ -81,6 +93,11 @@ class StereoDepthConfig:
         if not isinstance(self.uniqueness_ratio, int) or not 0 <= self.uniqueness_ratio <= 100:
             raise ValueError(
                 f"stereo uniqueness_ratio must be an integer 0..100, got {self.uniqueness_ratio!r}"
+            )
+        if not isinstance(self.subpixel_iterations, int) or self.subpixel_iterations < 0:
+            raise ValueError(
+                "stereo subpixel_iterations must be a non-negative integer, "
+                f"got {self.subpixel_iterations!r}"
             )
         if self.matcher == "block" and self.block_size is not None and self.block_size < 5:
             raise ValueError(
@@ -117,6 +134,16 @@ class StereoDepthFusion:
         disparity = self._matcher.compute(grey[0], grey[1])[:, pad:].astype(np.float32)
         disparity /= _SGBM_SCALE
         disparity[disparity < self.config.min_disparity_px] = np.nan
+        config = self.config
+        if config.subpixel_iterations:
+            disparity = refine_disparity(
+                grey[0][:, pad:],
+                grey[1][:, pad:],
+                disparity,
+                config.subpixel_iterations,
+                config.subpixel_window,
+            )
+            disparity[~(disparity >= config.min_disparity_px)] = np.nan
         return disparity
 
     def fuse(
