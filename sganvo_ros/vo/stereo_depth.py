@@ -68,16 +68,20 @@ class StereoDepthConfig:
     side (px), None for the matcher's own; ``uniqueness_ratio``: percent margin the best
     match must win by; ``fill_window``: odd side (px) of the box whose measured pixels set
     the network's scale where nothing was measured; ``min_disparity_px``: matches below it
-    (260 m at KITTI's 416-pixel network width) count as unmeasured; ``subpixel_iterations``:
-    Gauss-Newton steps of :func:`~sganvo_ros.vo.subpixel_disparity.refine_disparity` on
-    each match (0 = the matcher's own parabola), over ``subpixel_window`` (odd, px).
+    (520 m at KITTI's 416-pixel network width, 42 m through a D435's 5 cm pair) count as
+    unmeasured. Dropping matches biases the rest: of the far points whose noisy disparity
+    lands near the limit, only those measured too large survive, so a higher limit puts the
+    far scene nearer (0.5 px made a D435's steps 2.4 % short, 0.25 px 1.7 %).
+    ``subpixel_iterations``: Gauss-Newton steps of
+    :func:`~sganvo_ros.vo.subpixel_disparity.refine_disparity` on each match (0 = the
+    matcher's own parabola), over ``subpixel_window`` (odd, px).
     """
 
     matcher: str = "semi-global"
     block_size: int | None = None
     uniqueness_ratio: int = 10
     fill_window: int = 31
-    min_disparity_px: float = 0.5
+    min_disparity_px: float = 0.25
     subpixel_iterations: int = 1
     subpixel_window: int = 9
 
