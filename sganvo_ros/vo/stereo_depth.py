@@ -139,15 +139,14 @@ class StereoDepthFusion:
         disparity /= _SGBM_SCALE
         disparity[disparity < self.config.min_disparity_px] = np.nan
         config = self.config
-        if config.subpixel_iterations:
-            disparity = refine_disparity(
-                grey[0][:, pad:],
-                grey[1][:, pad:],
-                disparity,
-                config.subpixel_iterations,
-                config.subpixel_window,
-            )
-            disparity[~(disparity >= config.min_disparity_px)] = np.nan
+        disparity = refine_disparity(
+            grey[0][:, pad:],
+            grey[1][:, pad:],
+            disparity,
+            config.subpixel_iterations,
+            config.subpixel_window,
+        )  # 0 iterations return the matcher's disparities unchanged
+        disparity[~(disparity >= config.min_disparity_px)] = np.nan
         return disparity
 
     def fuse(
