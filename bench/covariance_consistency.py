@@ -25,7 +25,8 @@ covariance (:mod:`sganvo_ros.evaluate.consistency`):
 2. **Consistency**, on the held-out test drives (``--test``) and on drives through robot stereo
    rigs that no calibration saw (``--rig-test``, rendered here with seeds of their own: a
    ZED-, a RealSense- and an OAK-D-like camera, and a ZED and KITTI's rig on a robot that
-   waits, then creeps), one row per covariance: the network alone (the paper's method, no
+   waits, then creeps, the latter also through pixels that integrate the light, 3x3 rays
+   each), one row per covariance: the network alone (the paper's method, no
    refinement and no fusion) with the fixed fallback, which is all it has; the default
    odometer with the fixed fallback (what the node published before), with the photometric
    term alone (``sigma^2 H^-1``), with the shipped factors but no decorrelation, with the
@@ -60,6 +61,7 @@ from sganvo_ros.data.camera_rig import make_rig
 from sganvo_ros.data.drive_list import find_drive, read_drive_list, render_drive
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
+from sganvo_ros.data.synth_sensor import SensorModel
 from sganvo_ros.evaluate.consistency import CovarianceConsistency, motion_error
 from sganvo_ros.evaluate.table import format_table
 from sganvo_ros.vo.covariance import calibrated_covariance
@@ -71,18 +73,24 @@ RESULTS = ROOT / "bench" / "results"
 KAPPAS = np.logspace(-2.0, 3.0, 101)
 DISPARITY_STDDEVS = np.linspace(0.0, 5.0, 101)  # px
 DECORRELATIONS = np.linspace(0.0, 0.5, 101)
-# (name, sganvo-synth --rig, --profile, seed): KITTI's rig creeping, for the calibration
+# (name, sganvo-synth --rig, --profile, seed, --pixel-samples): KITTI's rig creeping, for the
+# calibration
 CREEP_CALIBRATIONS = (
-    ("creep_kitti_5300", "kitti", "slow_start", 5300),
-    ("creep_kitti_5301", "kitti", "slow_start", 5301),
+    ("creep_kitti_5300", "kitti", "slow_start", 5300, 1),
+    ("creep_kitti_5301", "kitti", "slow_start", 5301, 1),
 )
-# (name, sganvo-synth --rig, --profile, seed): rigs no calibration drive was filmed through
+# (name, sganvo-synth --rig, --profile, seed, --pixel-samples): rigs no calibration drive was
+# filmed through. The last is slow_start_kitti again through pixels that integrate the light
+# (3x3 rays each): the one-ray renderer's aliased edges jump as the camera moves by a fraction
+# of a pixel, and at a creep that, not the odometer, is most of the error. It is left out of
+# the pools, which stay comparable with earlier runs.
 RIG_TESTS = (
-    ("zed", "zed", "random", 5200),
-    ("d435", "realsense_d435", "random", 5201),
-    ("oak_d", "oak_d", "random", 5202),
-    ("slow_start_zed", "zed", "slow_start", 5203),
-    ("slow_start_kitti", "kitti", "slow_start", 5204),
+    ("zed", "zed", "random", 5200, 1),
+    ("d435", "realsense_d435", "random", 5201, 1),
+    ("oak_d", "oak_d", "random", 5202, 1),
+    ("slow_start_zed", "zed", "slow_start", 5203, 1),
+    ("slow_start_kitti", "kitti", "slow_start", 5204, 1),
+    ("slow_start_kitti_3x3", "kitti", "slow_start", 5204, 3),
 )
 CHI2_MEDIAN = {3: 2.365973884375338, 6: 5.348120627447122}  # chi-square's, by degrees of freedom
 
@@ -299,11 +307,16 @@ def main() -> int:
         return run_drive(odometer, KittiSequence(args.data, name), frames)
 
     def rig_pass(name: str, frames: int) -> DrivePass:
-        _, rig, profile, seed = next(r for r in (*RIG_TESTS, *CREEP_CALIBRATIONS) if r[0] == name)
+        _, rig, profile, seed, samples = next(
+            r for r in (*RIG_TESTS, *CREEP_CALIBRATIONS) if r[0] == name
+        )
         root = args.rig_data / f"{name}_{frames}"
         if not (root / "poses" / "00.txt").is_file():
             LOG.info("rendering %s into %s", name, root)
-            synthesize(root, "00", frames, None, seed, profile=profile, rig=make_rig(rig))
+            sensor = SensorModel(pixel_samples=samples)
+            synthesize(
+                root, "00", frames, None, seed, sensor=sensor, profile=profile, rig=make_rig(rig)
+            )
         LOG.info("drive %s", name)
         return run_drive(odometer, KittiSequence(root, "00"), frames)
 
@@ -342,11 +355,12 @@ def main() -> int:
     }
     results: dict = {"fitted": dataclasses.asdict(fitted), "drives": {}}
     rows = []
-    slow = {name for name, _, profile, _ in RIG_TESTS if profile == "slow_start"}
+    slow = {name for name, _, profile, *_ in RIG_TESTS if profile == "slow_start"}
+    integrated = {name for name, *_, samples in RIG_TESTS if samples > 1}
     pools = {
         "all KITTI-rig tests": args.test,
-        "robot rigs at speed": [name for name in args.rig_test if name not in slow],
-        "slow starts": [name for name in args.rig_test if name in slow],
+        "robot rigs at speed": [name for name in args.rig_test if name not in slow | integrated],
+        "slow starts": [name for name in args.rig_test if name in slow - integrated],
     }
     for drive in [*args.test, *args.rig_test, *(name for name, d in pools.items() if d)]:
         names = pools.get(drive, [drive])

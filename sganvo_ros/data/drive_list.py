@@ -1,8 +1,9 @@
 """Drive lists: YAML groups of synthetic drives (``config/shipped_drives.yaml``), rendered by name.
 
 A drive names ``name``, ``frames`` and ``seed``, and either a ``trajectory`` (a KITTI pose
-file's name, with ``start``) or a random ``profile`` (``sganvo-synth --profile``); ``noise``
-and ``exposure_step`` set the sensor as ``--noise`` and ``--exposure-steps`` do, and ``rig``
+file's name, with ``start``) or a random ``profile`` (``sganvo-synth --profile``); ``noise``,
+``exposure_step`` and ``pixel_samples`` set the sensor as ``--noise``, ``--exposure-steps`` and
+``--pixel-samples`` do, and ``rig``
 (a preset of :mod:`sganvo_ros.data.camera_rig`, default kitti), ``fx``, ``baseline`` and
 ``camera_height`` the camera as ``--rig``, ``--fx``, ``--baseline`` and ``--camera-height``
 do. The training script, the benchmarks and the tests all render a drive from the same entry,
@@ -76,6 +77,7 @@ def render_drive(drive: dict, kitti_root: Path, poses: Path) -> Path:
         sensor=SensorModel(
             noise_sigma=float(drive.get("noise", SensorModel.noise_sigma)),
             exposure_step=float(drive.get("exposure_step", SensorModel.exposure_step)),
+            pixel_samples=int(drive.get("pixel_samples", SensorModel.pixel_samples)),
         ),
         rig=drive_rig(drive),
     )

@@ -127,9 +127,10 @@ def _render(
     (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in drive.times))
     write_poses(folder / STAGED_POSES, drive.poses)
     for i, pose in enumerate(tqdm(drive.poses, desc=f"rendering {sequence}", unit="frame")):
-        left, depth = world.render(pose, rig.intrinsics, rig.width, rig.height)
+        samples = sensor.pixel_samples
+        left, depth = world.render(pose, rig.intrinsics, rig.width, rig.height, samples)
         right, _ = world.render(
-            right_camera_pose(pose, rig.baseline), rig.intrinsics, rig.width, rig.height
+            right_camera_pose(pose, rig.baseline), rig.intrinsics, rig.width, rig.height, samples
         )
         name = f"{i:06d}.png"
         write_rgb(folder / "image_2" / name, sensor.capture(left, gains[i], seed, i, 0))
@@ -275,6 +276,15 @@ def _parser() -> argparse.ArgumentParser:
         help="sudden gain steps of +-STEP (0.3: +-30 %%, a tunnel exit) every "
         f"{SensorModel.exposure_step_period_s:g} s (default 0: none)",
     )
+    parser.add_argument(
+        "--pixel-samples",
+        type=int_in_range(1),
+        default=SensorModel.pixel_samples,
+        metavar="N",
+        help="rays along each side of a pixel, averaged as a real pixel integrates light "
+        "(odd; default 1, the centre ray alone, which leaves the edges of objects aliased; "
+        "3 costs nine times the rendering)",
+    )
     return parser
 
 
@@ -282,7 +292,12 @@ def _sensor(args: argparse.Namespace) -> SensorModel:
     """Build the sensor the options ask for: ``--clean``, then ``--noise`` and the steps."""
     base = SensorModel(0.0, 0.0) if args.clean else SensorModel()
     noise = base.noise_sigma if args.noise is None else args.noise
-    return dataclasses.replace(base, noise_sigma=noise, exposure_step=args.exposure_steps)
+    return dataclasses.replace(
+        base,
+        noise_sigma=noise,
+        exposure_step=args.exposure_steps,
+        pixel_samples=args.pixel_samples,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

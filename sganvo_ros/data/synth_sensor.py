@@ -1,5 +1,8 @@
 """The synthetic camera's sensor: a slowly drifting exposure, a little noise, 8-bit output.
 
+``pixel_samples`` averages that many rays along each side of a pixel, as a real pixel
+integrates the light over its area (:meth:`~sganvo_ros.data.synth_world.SynthWorld.render`).
+
 ``exposure_step`` adds sudden gain changes on top of the drift, as when a car drives into
 and out of a tunnel: every ``exposure_step_period_s`` the gain steps through 1, 1 + step,
 1, 1 - step and again. Both cameras of a frame share its exposure (a stereo rig triggers
@@ -19,10 +22,24 @@ from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 @dataclass(frozen=True)
 class SensorModel:
+    """The sensor's settings; ``pixel_samples`` must be odd (1: the centre ray alone).
+
+    The default of one ray is what every shipped drive and figure was rendered with.
+    """
+
     noise_sigma: float = 0.003
     exposure_variation: float = 0.04
     exposure_step: float = 0.0  # relative, e.g. 0.3 for the +-30 % of a tunnel exit
     exposure_step_period_s: float = 5.0
+    pixel_samples: int = 1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.pixel_samples, int) or self.pixel_samples < 1 or (
+            self.pixel_samples % 2 == 0
+        ):
+            raise ValueError(
+                f"pixel_samples must be an odd number >= 1, got {self.pixel_samples!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)

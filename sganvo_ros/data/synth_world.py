@@ -223,13 +223,26 @@ class SynthWorld:
         return self._rays[key]
 
     def render(
-        self, pose: np.ndarray, intrinsics: np.ndarray, width: int, height: int
+        self,
+        pose: np.ndarray,
+        intrinsics: np.ndarray,
+        width: int,
+        height: int,
+        pixel_samples: int = 1,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Render the view of camera ``pose`` (``T_world_cam``).
 
         Returns linear radiance ``HxWx3`` float32 in about [0, 1] and the z-depth ``HxW``
-        float32 in metres, 0 where the ray sees the sky.
+        float32 in metres, 0 where the ray sees the sky. ``pixel_samples`` (odd): rays along
+        each side of a pixel, averaged as a real pixel integrates the light falling on it.
+        One ray through the centre leaves the edges of faces aliased, and as the camera moves
+        by a fraction of a pixel they jump, which no real camera does. The depth is always
+        that of the centre ray.
         """
+        if pixel_samples < 1 or pixel_samples % 2 == 0:
+            raise ValueError(f"pixel_samples must be an odd number >= 1, got {pixel_samples}")
+        if pixel_samples > 1:
+            return self._render_supersampled(pose, intrinsics, width, height, pixel_samples)
         rotation, origin = pose[:3, :3], pose[:3, 3]
         rays = self._camera_rays(intrinsics, width, height) @ rotation.T
         depth = np.full((height, width), np.inf)
@@ -257,6 +270,16 @@ class SynthWorld:
         image[hit] = self._shade(face_id[hit], depth[hit], rays[hit], origin, focal)
         depth[~hit] = 0.0
         return image.astype(np.float32), depth.astype(np.float32)
+
+    def _render_supersampled(self, pose, intrinsics, width, height, samples):
+        """Render ``samples x samples`` rays a pixel and average them (see :meth:`render`)."""
+        fine = np.array(intrinsics, dtype=np.float64)
+        fine[:2] *= samples
+        fine[:2, 2] += (samples - 1) / 2  # pixel centres of the fine grid's blocks stay put
+        radiance, depth = self.render(pose, fine, width * samples, height * samples)
+        blocks = radiance.reshape(height, samples, width, samples, 3)
+        centre = samples // 2
+        return blocks.mean(axis=(1, 3)), depth[centre::samples, centre::samples].copy()
 
     def _visible(self, rotation, origin, intrinsics, width, height):
         """Yield ``(face, screen box, nearest depth, 3x3 matrix, t numerator, parallelogram)``."""
