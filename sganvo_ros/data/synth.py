@@ -126,8 +126,8 @@ def _render(
     )
     (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in drive.times))
     write_poses(folder / STAGED_POSES, drive.poses)
+    samples = sensor.pixel_samples
     for i, pose in enumerate(tqdm(drive.poses, desc=f"rendering {sequence}", unit="frame")):
-        samples = sensor.pixel_samples
         left, depth = world.render(pose, rig.intrinsics, rig.width, rig.height, samples)
         right, _ = world.render(
             right_camera_pose(pose, rig.baseline), rig.intrinsics, rig.width, rig.height, samples

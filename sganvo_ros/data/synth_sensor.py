@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from sganvo_ros.data.synth_world import check_pixel_samples
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 
 
@@ -34,12 +35,7 @@ class SensorModel:
     pixel_samples: int = 1
 
     def __post_init__(self) -> None:
-        if not isinstance(self.pixel_samples, int) or self.pixel_samples < 1 or (
-            self.pixel_samples % 2 == 0
-        ):
-            raise ValueError(
-                f"pixel_samples must be an odd number >= 1, got {self.pixel_samples!r}"
-            )
+        check_pixel_samples(self.pixel_samples)
 
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)

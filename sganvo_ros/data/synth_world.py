@@ -239,8 +239,7 @@ class SynthWorld:
         by a fraction of a pixel they jump, which no real camera does. The depth is always
         that of the centre ray.
         """
-        if pixel_samples < 1 or pixel_samples % 2 == 0:
-            raise ValueError(f"pixel_samples must be an odd number >= 1, got {pixel_samples}")
+        check_pixel_samples(pixel_samples)
         if pixel_samples > 1:
             return self._render_supersampled(pose, intrinsics, width, height, pixel_samples)
         rotation, origin = pose[:3, :3], pose[:3, 3]
@@ -414,6 +413,15 @@ class _Hits:
 
 _LATTICE_SIZE = 256
 _LATTICE = np.random.default_rng(20240527).random(_LATTICE_SIZE * _LATTICE_SIZE)
+
+
+def check_pixel_samples(samples: int) -> None:
+    """Raise a one-line ``ValueError`` unless ``samples`` (rays a pixel side) is odd and >= 1.
+
+    Odd, so that one of the rays runs through the pixel's centre and gives its depth.
+    """
+    if not isinstance(samples, int) or samples < 1 or samples % 2 == 0:
+        raise ValueError(f"pixel_samples must be an odd number >= 1, got {samples!r}")
 
 
 def value_noise(x: np.ndarray, y: np.ndarray, seed: np.ndarray | int) -> np.ndarray:
