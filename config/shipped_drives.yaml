@@ -60,9 +60,13 @@ train:
   - {name: g01, profile: stop_and_go, frames: 300, seed: 4101, noise: 0.01, exposure_step: 0.3}
 
 validation:
-  # Scored during training (its first 200 frames); the lowest t_rel of the network alone
-  # picks best.pt.
+  # Scored during training (the first 200 frames of each). Versions 2 and 2.1 were
+  # validated on "09" alone (the lowest t_rel of the network alone picked best.pt), the
+  # depth fine-tune of version 2.2 on all four (the lowest depth Abs Rel).
   - {name: "09", trajectory: "09", start: 0, frames: 300, seed: 109}
+  - {name: v09b, trajectory: "09", start: 800, frames: 300, seed: 1209}
+  - {name: v03, frames: 300, seed: 9120}
+  - {name: v04, profile: sharp_turns, frames: 300, seed: 9130}
 
 test:
   # The model card's drives: neither training nor the choice of best.pt saw them. "10" is

@@ -45,6 +45,7 @@ optim:
   critic_steps: 5        # critic updates per generator update (WGAN-GP's n_critic)
   grad_clip_norm: null   # clip the global gradient norm; null = no clipping
   max_nonfinite_steps: 10  # abort after this many non-finite losses in a row
+  frozen: []             # generator parts that keep their weights, e.g. [pose_net]
 
 losses:                  # eq. 7: alpha L_D + beta L_N + gamma L_d, lambda_D in the critic loss
   alpha: 1.0e-4

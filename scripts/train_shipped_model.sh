@@ -9,7 +9,8 @@
 # Re-running continues: drives already rendered are kept, training resumes from
 # $RUN/last.pt. Environment: PY (python), POSES (the real KITTI trajectories), DATA
 # (rendered drives and bags), RUN (the training run), JOBS (drives rendered at once),
-# CONFIG (the training recipe).
+# CONFIG (the training recipe), VALIDATION (the validation drives scored during training:
+# "09", as for versions 2 and 2.1, by default).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,6 +20,7 @@ DATA=${DATA:-runs/shipped_data}
 RUN=${RUN:-runs/sganvo_lite}
 JOBS=${JOBS:-2}
 CONFIG=${CONFIG:-config/train_lite.yaml}
+VALIDATION=${VALIDATION:-09}
 DRIVES=config/shipped_drives.yaml
 MODEL=sganvo_ros/models/sganvo_lite.pt
 
@@ -30,7 +32,7 @@ yaml.safe_load(open(sys.argv[1]))[sys.argv[2]]))" "$DRIVES" "$1"
 bags=()
 for name in $(names train); do bags+=("$DATA/bags/$name"); done
 validation=()
-for name in $(names validation); do validation+=("$DATA/kitti:$name"); done
+for name in $VALIDATION; do validation+=("$DATA/kitti:$name"); done
 
 resume=()
 [ -f "$RUN/last.pt" ] && resume=(--resume)

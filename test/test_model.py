@@ -19,7 +19,7 @@ from model_testkit import (
 )
 
 from sganvo_ros.losses import LossWeights, critic_loss, generator_loss
-from sganvo_ros.model import SGANVO, SGANVOConfig, SGANVOCritics, SGANVOState
+from sganvo_ros.model import GENERATOR_PARTS, SGANVO, SGANVOConfig, SGANVOCritics, SGANVOState
 from sganvo_ros.model.critic import Critic
 from sganvo_ros.model.layers import max_pool_2x2
 
@@ -154,6 +154,12 @@ def test_gradients_reach_every_parameter() -> None:
         for name, param in module.named_parameters():
             assert param.grad is not None, name
             assert bool(param.grad.abs().sum() > 0), name
+
+
+def test_generator_parts_are_every_part_that_has_weights() -> None:
+    """``optim.frozen`` names these: a part missing here could never be kept fixed."""
+    model = SGANVO(tiny_config(num_layers=2, window=2))
+    assert sorted(GENERATOR_PARTS) == sorted(name for name, _ in model.named_children())
 
 
 def test_overfits_a_textured_plane() -> None:

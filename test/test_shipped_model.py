@@ -1,4 +1,4 @@
-"""The shipped network alone must follow the motion: per-frame turns and speed, not a constant.
+"""The shipped network alone must follow the motion and see depth: turns, speed, Abs Rel.
 
 Runs ``sganvo_ros/models/sganvo_lite.pt`` through the odometer with the refinement and the
 stereo fusion off (the paper's method) over its model card's held-out drive ``10`` (seed 110
@@ -7,6 +7,8 @@ each frame's motion with the truth (``sganvo_ros.evaluate.motion``). The version
 whose pose output was a constant, scored a yaw correlation of 0 and a forward-speed error
 of 37 % on its first 150 frames; version 2.1 scores 0.917 and 19.3 % over the 300 (over the
 first 150 alone 0.89 and 21 %: the bars hold for a drive, not for every stretch of it).
+Its own depth, scored as ``sganvo-eval run`` scores it, must keep issue 11's Abs Rel < 0.20
+(version 2.1: 0.266; version 2.2, whose depth network was fine-tuned alone: 0.193).
 Skipped when ``../shared`` (the real trajectories) is absent.
 """
 
@@ -19,14 +21,17 @@ from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data.camera_rig import make_rig
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
+from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
 from sganvo_ros.evaluate.motion import motion_agreement
 from sganvo_ros.evaluate.trajectory import match_trajectories
+from sganvo_ros.vo.network_input import cropped
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 KITTI_10 = Path(__file__).resolve().parents[2] / "shared/data/kitti_odometry_gt_poses/10.txt"
 FRAMES = 300  # the model card's drive 10
 MIN_YAW_CORRELATION = 0.9  # the bar of the issue that shipped it
 MAX_SPEED_ERROR_PERCENT = 20.0
+MAX_DEPTH_ABS_REL = 0.20
 
 
 @pytest.mark.skipif(not KITTI_10.is_file(), reason="../shared is absent")
@@ -35,16 +40,23 @@ def test_the_shipped_network_alone_follows_the_motion(tmp_path) -> None:
     sequence = KittiSequence(tmp_path, "00")
     network_alone = OdometerConfig(refine_iterations=0, stereo_depth=False)
     odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=network_alone)
-    poses = [
-        odometer.step(f.left, None, f.intrinsics, f.stamp_ns, f.baseline).t_odom_cam
-        for f in sequence.frames()
-    ]
+    depth = DepthEvaluation(DepthEvalConfig())
+    poses = []
+    for position, frame in enumerate(sequence.frames()):
+        estimate = odometer.step(
+            frame.left, None, frame.intrinsics, frame.stamp_ns, frame.baseline
+        )
+        poses.append(estimate.t_odom_cam)
+        truth = cropped(sequence.depth(position), estimate.input_crop)
+        depth.images.append(evaluate_depth_map(truth, estimate.network_depth, depth.config))
     frames = np.arange(FRAMES)
     matched = match_trajectories(frames, sequence.poses, frames, np.stack(poses))
     motion = motion_agreement(matched).to_dict()
     assert motion["yaw_correlation"] > MIN_YAW_CORRELATION, motion
     assert motion["yaw_amplitude"] > 0.5, motion
     assert motion["speed_error_percent"] < MAX_SPEED_ERROR_PERCENT, motion
+    assert len(depth.images) == FRAMES
+    assert depth.metrics()["abs_rel"] < MAX_DEPTH_ABS_REL, depth.metrics()
 
 
 @pytest.mark.parametrize("rig", ["kitti", "zed"])

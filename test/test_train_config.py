@@ -87,6 +87,11 @@ def test_unknown_keys_are_named(tmp_path, text, named):
         ("optim: [1, 2]\n", "optim"),
         ("data: {input_fit: stretch}\n", "validation.odometer.input_fit"),
         ("data: {input_fit: letterbox}\n", r"data.input_fit \(crop or stretch\)"),
+        ("optim: {frozen: [pose]}\n", r"optim.frozen \(some of cells, .*pose_net, not all\)"),
+        (
+            "optim: {frozen: [cells, a_units, a_hat_units, depth_net, pose_net]}\n",
+            "optim.frozen",
+        ),
     ],
 )
 def test_bad_values_are_named(tmp_path, text, named):

@@ -322,3 +322,36 @@ def test_validation_counts_failed_frames_and_never_makes_them_best(drives, tmp_p
     result = trainer.run(stop_at_iteration=2)
     assert result.best_checkpoint is None and not (tmp_path / "fresh" / "best.pt").exists()
     assert result.last_checkpoint is not None
+
+
+def test_frozen_parts_keep_their_weights_and_the_rest_trains(drives, tmp_path):
+    """A depth-only fine-tune: the motion parts stay bit for bit, the depth network moves."""
+    motion_parts = ["cells", "a_units", "a_hat_units", "pose_net"]
+    config = _config(
+        drives,
+        tmp_path / "run",
+        data={"val_bags": []},
+        optim={"epochs": 1, "frozen": motion_parts},
+    )
+    trainer = Trainer(config)
+    before = {name: tensor.clone() for name, tensor in trainer.model.state_dict().items()}
+    trainer.run()
+    after = load_checkpoint(tmp_path / "run" / "last.pt").model_state
+    moved = {name.split(".")[0] for name in before if not torch.equal(before[name], after[name])}
+    assert moved == {"depth_net"}
+
+
+def test_resume_refuses_another_frozen_set(drives, tmp_path):
+    out = tmp_path / "run"
+    frozen = {"epochs": 2, "frozen": ["pose_net"]}
+    Trainer(_config(drives, out, data={"val_bags": []}, optim=frozen)).run(stop_at_iteration=2)
+    with pytest.raises(ResumeError, match=r"kept \['pose_net'\] fixed.*keeps nothing"):
+        Trainer(_config(drives, out, data={"val_bags": []}, optim={"epochs": 2}), resume=True)
+
+
+def test_depth_distillation_alone_refines_no_motion(drives, tmp_path):
+    """Without a pose distillation weight the teacher skips the costly motion refinement."""
+    losses = {"depth_distillation_weight": 0.2, "pose_distillation_weight": 0.0}
+    trainer = Trainer(_config(drives, tmp_path / "run", data={"val_bags": []}, losses=losses))
+    scalars = trainer.train_iteration(next(trainer.windows.epoch(0)))
+    assert scalars["train/g_depth_distillation"] > 0 and scalars["train/teacher_kept"] == 0

@@ -2,9 +2,10 @@
 
 from sganvo_ros.model.config import PRESETS, SGANVOConfig
 from sganvo_ros.model.critic import Critic, SGANVOCritics
-from sganvo_ros.model.sganvo import SGANVO, SGANVOState, StepOutput
+from sganvo_ros.model.sganvo import GENERATOR_PARTS, SGANVO, SGANVOState, StepOutput
 
 __all__ = [
+    "GENERATOR_PARTS",
     "PRESETS",
     "SGANVO",
     "Critic",

@@ -21,6 +21,9 @@ from sganvo_ros.model.depth_net import DepthNet
 from sganvo_ros.model.layers import AHatUnit, AUnit, ConvLSTMCell, error_unit
 from sganvo_ros.model.pose_net import PoseNet
 
+# The generator's parts, by attribute name: what ``sganvo-train``'s ``optim.frozen`` may name.
+GENERATOR_PARTS = ("cells", "a_units", "a_hat_units", "depth_net", "pose_net")
+
 
 @dataclass
 class SGANVOState:

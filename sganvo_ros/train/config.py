@@ -24,7 +24,7 @@ from sganvo_ros.data.bag_dataset import WindowConfig
 from sganvo_ros.data.bag_reader import DEFAULT_TOLERANCE_S
 from sganvo_ros.data.topics import StereoTopics
 from sganvo_ros.losses import LossWeights
-from sganvo_ros.model import SGANVOConfig
+from sganvo_ros.model import GENERATOR_PARTS, SGANVOConfig
 from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import OdometerConfig
 
@@ -119,6 +119,8 @@ class OptimSection:
     (the paper: every 1/5). ``critic_steps`` critic updates run on each window before the
     generator update, each with a fresh gradient-penalty interpolation: WGAN-GP's n_critic,
     5 as in Gulrajani et al.'s algorithm, which the paper follows (``docs/training.md``).
+    ``frozen`` names generator parts (``GENERATOR_PARTS``) that keep their weights, for a
+    fine-tune of one part alone: every part but ``depth_net`` leaves the motion as it was.
     """
 
     lr: float = 1e-4
@@ -131,6 +133,7 @@ class OptimSection:
     critic_steps: int = 5
     grad_clip_norm: float | None = None
     max_nonfinite_steps: int = 10
+    frozen: list[str] = field(default_factory=list)
 
 
 # Validation's metrics, lower is better; each is scored for both inference paths, as
@@ -241,6 +244,11 @@ class TrainConfig:
             ),
             (self.optim.critic_steps >= 0, "optim.critic_steps"),
             (self.optim.max_nonfinite_steps >= 1, "optim.max_nonfinite_steps"),
+            (
+                set(self.optim.frozen) <= set(GENERATOR_PARTS)
+                and len(set(self.optim.frozen)) < len(GENERATOR_PARTS),
+                f"optim.frozen (some of {', '.join(GENERATOR_PARTS)}, not all)",
+            ),
             (
                 self.optim.grad_clip_norm is None or self.optim.grad_clip_norm > 0,
                 "optim.grad_clip_norm",

@@ -32,7 +32,11 @@ def _to_uint8(image: torch.Tensor) -> np.ndarray:
 class OdometerTeacher:
     """Runs the odometer's stereo matching and motion refinement over training windows."""
 
-    def __init__(self, config: SGANVOConfig, refinement: RefinementConfig) -> None:
+    def __init__(
+        self, config: SGANVOConfig, refinement: RefinementConfig, refine_motions: bool = True
+    ) -> None:
+        """``refine_motions`` False: disparity targets only (no pose distillation to feed)."""
+        self.refine_motions = refine_motions
         self.width = config.width
         self.min_disparity_px = config.min_disparity * config.width
         self.max_disparity_px = config.max_disparity * config.width
@@ -56,7 +60,8 @@ class OdometerTeacher:
         """Targets for ``outputs`` of ``left_seq``/``right_seq`` ``[B, N, 3, H, W]``.
 
         ``previous`` ``[B, 3, H, W]`` is the image before the window (None: the first step
-        has no motion to refine, and its pose target is masked out).
+        has no motion to refine, and its pose target is masked out). Without
+        ``refine_motions`` every pose target is masked out.
         """
         batch, steps = left_seq.shape[:2]
         disparity = torch.zeros(batch, steps, 1, *left_seq.shape[-2:])
@@ -72,7 +77,7 @@ class OdometerTeacher:
                 disparity[b, t, 0] = torch.from_numpy(np.where(valid, measured, 0.0) / self.width)
                 mask[b, t, 0] = torch.from_numpy(valid.astype(np.float32))
                 source = previous[b] if t == 0 else left_seq[b, t - 1]
-                if t == 0 and previous is None:
+                if not self.refine_motions or (t == 0 and previous is None):
                     continue
                 network = outputs[t].disparities[0][b, 0].detach().float().cpu().numpy()
                 fused_px = self.fusion.fill(measured, network * self.width)

@@ -93,6 +93,15 @@ def detach_outputs(outputs: list[StepOutput]) -> list[StepOutput]:
     ]
 
 
+def trainable_parameters(model: SGANVO, frozen: list[str]) -> list[nn.Parameter]:
+    """Stop the gradient of the ``frozen`` parts of ``model``; the parameters left to train."""
+    for part in frozen:
+        getattr(model, part).requires_grad_(False)
+    if frozen:
+        LOGGER.info("optim.frozen: %s keep their weights", ", ".join(frozen))
+    return [parameter for parameter in model.parameters() if parameter.requires_grad]
+
+
 def lr_multiplier(
     iteration: int, *, total_iterations: int, fraction: float, factor: float
 ) -> float:
@@ -137,7 +146,9 @@ class Trainer:
         self.model = SGANVO(self.model_config).to(self.device)
         self.critics = SGANVOCritics(self.model_config).to(self.device)
         betas = tuple(config.optim.betas)
-        self.optimizer_g = torch.optim.Adam(self.model.parameters(), config.optim.lr, betas)
+        self.optimizer_g = torch.optim.Adam(
+            trainable_parameters(self.model, config.optim.frozen), config.optim.lr, betas
+        )
         self.optimizer_d = torch.optim.Adam(
             self.critics.parameters(), config.optim.critic_lr, betas
         )
@@ -167,7 +178,11 @@ class Trainer:
             or config.losses.pose_distillation_weight > 0
         )
         self.teacher = (
-            OdometerTeacher(self.model_config, OdometerConfig().refinement())
+            OdometerTeacher(
+                self.model_config,
+                OdometerConfig().refinement(),
+                refine_motions=config.losses.pose_distillation_weight > 0,
+            )
             if distilling
             else None
         )
@@ -214,6 +229,13 @@ class Trainer:
     def _load_resume_state(self) -> None:
         checkpoint = self.checkpoints.load_for_resume(self.model_config)
         training = checkpoint.training
+        was_frozen = training["train_config"]["optim"].get("frozen", [])
+        if sorted(was_frozen) != sorted(self.config.optim.frozen):
+            raise ResumeError(
+                f"{self.checkpoints.last_path}: the run kept {was_frozen or 'nothing'} fixed, "
+                f"this config keeps {self.config.optim.frozen or 'nothing'} (optim.frozen); "
+                "resume with the run's own value"
+            )
         self.model.load_state_dict(checkpoint.model_state)
         self.critics.load_state_dict(checkpoint.critic_state)
         self.optimizer_g.load_state_dict(training["optimizer_g"])
