@@ -14,13 +14,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-INIT=${INIT:-runs/sganvo_lite_v2_1.pt}
-if [ ! -f "$INIT" ]; then
-    mkdir -p "$(dirname "$INIT")"
-    git show 3fbf083:sganvo_ros/models/sganvo_lite.pt > "$INIT"
-fi
-VALIDATION=${VALIDATION:-09 v09b v03 v04} RUN=${RUN:-runs/sganvo_lite_depth} \
-    exec scripts/train_shipped_model.sh --init "$INIT" \
+INIT=${INIT:-runs/sganvo_lite_v2_1.pt} INIT_COMMIT=${INIT_COMMIT:-3fbf083} \
+    VALIDATION=${VALIDATION:-09 v09b v03 v04} RUN=${RUN:-runs/sganvo_lite_depth} \
+    exec scripts/train_shipped_model.sh \
     --set 'optim.frozen=[cells, a_units, a_hat_units, pose_net]' \
     --set optim.lr=2e-4 --set optim.critic_lr=1e-4 --set optim.max_iterations=1400 \
     --set optim.lr_decay_fraction=0.5 --set losses.depth_distillation_weight=8.0 \

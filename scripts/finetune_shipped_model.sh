@@ -12,11 +12,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-INIT=${INIT:-runs/sganvo_lite_v2.pt}
-if [ ! -f "$INIT" ]; then
-    mkdir -p "$(dirname "$INIT")"
-    git show 20ddc0e:sganvo_ros/models/sganvo_lite.pt > "$INIT"
-fi
-RUN=${RUN:-runs/sganvo_lite_ft} exec scripts/train_shipped_model.sh --init "$INIT" \
+INIT=${INIT:-runs/sganvo_lite_v2.pt} INIT_COMMIT=${INIT_COMMIT:-20ddc0e} \
+    RUN=${RUN:-runs/sganvo_lite_ft} \
+    exec scripts/train_shipped_model.sh \
     --set optim.lr=1e-4 --set optim.critic_lr=1e-4 --set optim.max_iterations=800 \
     --set optim.lr_decay_fraction=0.5 --set losses.depth_distillation_weight=2.0 "$@"

@@ -10,7 +10,9 @@
 # $RUN/last.pt. Environment: PY (python), POSES (the real KITTI trajectories), DATA
 # (rendered drives and bags), RUN (the training run), JOBS (drives rendered at once),
 # CONFIG (the training recipe), VALIDATION (the validation drives scored during training:
-# "09", as for versions 2 and 2.1, by default).
+# "09", as for versions 2 and 2.1, by default), and for a fine-tune INIT (the weights to
+# start from) and INIT_COMMIT (the commit whose shipped model INIT is, taken from git when
+# INIT is absent).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,6 +25,14 @@ CONFIG=${CONFIG:-config/train_lite.yaml}
 VALIDATION=${VALIDATION:-09}
 DRIVES=config/shipped_drives.yaml
 MODEL=sganvo_ros/models/sganvo_lite.pt
+init=()
+if [ -n "${INIT:-}" ]; then
+    if [ ! -f "$INIT" ]; then
+        mkdir -p "$(dirname "$INIT")"
+        git show "$INIT_COMMIT:$MODEL" > "$INIT"
+    fi
+    init=(--init "$INIT")
+fi
 
 "$PY" scripts/render_drives.py --drives "$DRIVES" --out "$DATA" --poses "$POSES" --jobs "$JOBS"
 names() {  # names GROUP: the drives of one group of the drive list
@@ -38,7 +48,7 @@ resume=()
 [ -f "$RUN/last.pt" ] && resume=(--resume)
 status=0
 "$PY" -m sganvo_ros.train --config "$CONFIG" --out "$RUN" \
-    --bags "${bags[@]}" --val-kitti "${validation[@]}" "${resume[@]}" "$@" || status=$?
+    --bags "${bags[@]}" --val-kitti "${validation[@]}" "${init[@]}" "${resume[@]}" "$@" || status=$?
 if [ "$status" -eq 3 ]; then  # --stop-at / --time-limit: ship the best so far
     echo "training stopped early; run this script again to continue it" >&2
 elif [ "$status" -ne 0 ]; then
