@@ -120,7 +120,7 @@ class OptimSection:
     generator update, each with a fresh gradient-penalty interpolation: WGAN-GP's n_critic,
     5 as in Gulrajani et al.'s algorithm, which the paper follows (``docs/training.md``).
     ``frozen`` names generator parts (``GENERATOR_PARTS``) that keep their weights, for a
-    fine-tune of one part alone: every part but ``depth_net`` leaves the motion as it was.
+    fine-tune of one part alone: freezing every part but ``depth_net`` keeps the motion.
     """
 
     lr: float = 1e-4
