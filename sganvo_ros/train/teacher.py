@@ -76,9 +76,9 @@ class OdometerTeacher:
                 valid = np.isfinite(measured)
                 disparity[b, t, 0] = torch.from_numpy(np.where(valid, measured, 0.0) / self.width)
                 mask[b, t, 0] = torch.from_numpy(valid.astype(np.float32))
-                source = previous[b] if t == 0 else left_seq[b, t - 1]
                 if not self.refine_motions or (t == 0 and previous is None):
                     continue
+                source = previous[b] if t == 0 else left_seq[b, t - 1]
                 network = outputs[t].disparities[0][b, 0].detach().float().cpu().numpy()
                 fused_px = self.fusion.fill(measured, network * self.width)
                 fused_px = np.clip(fused_px, self.min_disparity_px, self.max_disparity_px)
