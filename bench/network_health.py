@@ -7,6 +7,8 @@ reports, from hooks on the network's own modules:
 
 - the motion: per-frame yaw correlation with the truth, yaw amplitude (1 = turns as much as
   the camera did) and forward-speed error (``sganvo_ros.evaluate.motion``);
+- whether it reads the motion or the scene: each pair run forward and backward
+  (``sganvo_ros.evaluate.reversal``; every ``--reversal-every``-th pair);
 - PoseNet: how much its pooled features vary across frames (median over channels of
   std / mean), and the dead hidden units of each head (the same value on every frame);
 - the stack: per higher layer ``l``, the share of ``A^l`` channels that are silent (their
@@ -36,6 +38,7 @@ from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.evaluate.motion import motion_agreement
+from sganvo_ros.evaluate.reversal import reversal_agreement
 from sganvo_ros.evaluate.trajectory import match_trajectories
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
@@ -52,7 +55,9 @@ def _relative_spread(samples: torch.Tensor) -> float:
     return float(spread.median())
 
 
-def measure(checkpoint: Path, frames: list, gt_poses: np.ndarray) -> dict[str, float]:
+def measure(
+    checkpoint: Path, frames: list, gt_poses: np.ndarray, reversal_every: int = 2
+) -> dict[str, float]:
     """Run the network alone over ``frames``; return the health figures of one checkpoint."""
     odometer = Odometer.from_checkpoint(checkpoint, config=NETWORK_ALONE)
     model = odometer.model
@@ -92,6 +97,13 @@ def measure(checkpoint: Path, frames: list, gt_poses: np.ndarray) -> dict[str, f
         "yaw correlation": motion["yaw_correlation"],
         "yaw amplitude": motion["yaw_amplitude"],
         "forward-speed error %": motion["speed_error_percent"],
+    }
+    reversal = reversal_agreement(odometer, frames, gt_poses, every=reversal_every).to_dict()
+    figures |= {
+        "reversal correlation": reversal["reversal_correlation"],
+        "motion-part yaw correlation": reversal["motion_yaw_correlation"],
+        "appearance share of the yaw": reversal["appearance_share"],
+        "reversed pair's forward step m": reversal["reversed_forward_m"],
         "PoseNet feature spread": _relative_spread(torch.cat(seen["pose_features"])),
     }
     for head in ("translation", "rotation"):
@@ -120,6 +132,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=150)
     parser.add_argument("--seed", type=int, default=110)
     parser.add_argument("--trajectory", type=Path, default=DEFAULT_TRAJECTORY)
+    parser.add_argument("--reversal-every", type=int, default=2)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     torch.set_num_threads(1)
@@ -130,7 +143,7 @@ def main() -> None:
         sequence = KittiSequence(folder, "00")
         frames = list(sequence.frames())
         gt_poses = sequence.poses
-    columns = [measure(path, frames, gt_poses) for path in checkpoints]
+    columns = [measure(path, frames, gt_poses, args.reversal_every) for path in checkpoints]
     drive = f"{trajectory.name if trajectory else 'a random drive'}, seed {args.seed}"
     print(f"The network alone over {len(frames)} frames ({drive}); {cpu_name()}\n")
     print("| | " + " | ".join(f"{p.parent.name}/{p.name}" for p in checkpoints) + " |")

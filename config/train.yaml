@@ -33,6 +33,7 @@ data:
     rotation_probability: 0.5
     max_rotation_deg: 1.0
     swap_probability: 0.5
+    reverse_probability: 0.0   # beyond the paper: play a window backwards (off in the paper's set-up)
 
 optim:
   lr: 1.0e-4             # Adam, generators

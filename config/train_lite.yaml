@@ -34,6 +34,7 @@ data:
     rotation_probability: 0.5
     max_rotation_deg: 1.0
     swap_probability: 0.5
+    reverse_probability: 0.0   # beyond the paper: play a window backwards (docs/model.md)
 
 optim:
   lr: 2.0e-4             # twice the paper's; 5e-4 kills the pose network (docs/training.md)

@@ -25,6 +25,13 @@ ONLY_ROTATION = AugmentConfig(
 ONLY_JITTER = AugmentConfig(
     enabled=True, jitter_probability=1, rotation_probability=0, swap_probability=0
 )
+ONLY_REVERSAL = AugmentConfig(
+    enabled=True,
+    jitter_probability=0,
+    rotation_probability=0,
+    swap_probability=0,
+    reverse_probability=1,
+)
 
 
 @pytest.fixture(scope="module")
@@ -126,3 +133,31 @@ def test_colour_jitter_is_one_transform_for_the_whole_window(scene):
     again = augment_window(same, ONLY_JITTER, np.random.default_rng(2))
     np.testing.assert_array_equal(out.left, again.left)
     np.testing.assert_array_equal(out.gt_pose, window.gt_pose)
+
+
+def test_time_reversal_is_the_same_drive_backwards(scene):
+    """Each motion of the reversed window is the inverse of the original's, and true."""
+    rig, _, window, left_depth, _ = scene
+    out = augment_window(window, ONLY_REVERSAL, np.random.default_rng(3))
+    np.testing.assert_array_equal(out.left, window.left[::-1])
+    np.testing.assert_array_equal(out.right, window.right[::-1])
+    np.testing.assert_array_equal(out.intrinsics, window.intrinsics)
+    forward = np.linalg.inv(window.gt_pose[0]) @ window.gt_pose[1]
+    backward = np.linalg.inv(out.gt_pose[0]) @ out.gt_pose[1]
+    np.testing.assert_allclose(backward, np.linalg.inv(forward), atol=1e-12)
+    assert np.linalg.norm(forward[:3, 3]) > 0.1  # the drive moves: the check has teeth
+    depth = left_depth[::-1]
+    error = temporal_error(
+        out.left[0], out.left[1], depth[0], depth[1], backward, out.intrinsics
+    )
+    assert error < MAX_PHOTOMETRIC_ERROR
+    wrong_way = temporal_error(
+        out.left[0], out.left[1], depth[0], depth[1], forward, out.intrinsics
+    )
+    assert wrong_way > 2 * error
+
+
+
+def test_reversal_probability_is_checked():
+    with pytest.raises(ValueError, match="reverse_probability"):
+        AugmentConfig(reverse_probability=1.5)

@@ -9,7 +9,10 @@ of 37 % on its first 150 frames; version 2.1 scores 0.917 and 19.3 % over the 30
 first 150 alone 0.89 and 21 %: the bars hold for a drive, not for every stretch of it).
 Its own depth, scored as ``sganvo-eval run`` scores it, must keep issue 11's Abs Rel < 0.20
 (version 2.1: 0.266; version 2.2, whose depth network was fine-tuned alone: 0.193).
-Skipped when ``../shared`` (the real trajectories) is absent.
+Each pair of the drive played backwards must turn the other way
+(``sganvo_ros.evaluate.reversal``): version 2.2 reads its turns from the scene and fails
+that, an expected failure until a model passes. Skipped when ``../shared`` (the real
+trajectories) is absent.
 """
 
 from pathlib import Path
@@ -23,6 +26,7 @@ from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
 from sganvo_ros.evaluate.motion import motion_agreement
+from sganvo_ros.evaluate.reversal import reversal_agreement
 from sganvo_ros.evaluate.trajectory import match_trajectories
 from sganvo_ros.vo.network_input import cropped
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
@@ -32,14 +36,25 @@ FRAMES = 300  # the model card's drive 10
 MIN_YAW_CORRELATION = 0.9  # the bar of the issue that shipped it
 MAX_SPEED_ERROR_PERCENT = 20.0
 MAX_DEPTH_ABS_REL = 0.20
+# A network that reads the motion scores about 1 on both (sganvo_ros.evaluate.reversal);
+# these leave room for one that blends in a prior. Version 2.2: -0.94 and 0.37 over the drive.
+MIN_REVERSAL_CORRELATION = 0.5
+MIN_MOTION_PART_CORRELATION = 0.8
+NETWORK_ALONE = OdometerConfig(refine_iterations=0, stereo_depth=False)
 
 
-@pytest.mark.skipif(not KITTI_10.is_file(), reason="../shared is absent")
-def test_the_shipped_network_alone_follows_the_motion(tmp_path) -> None:
-    synthesize(tmp_path, "00", FRAMES, (416, 128), seed=110, trajectory=KITTI_10)
-    sequence = KittiSequence(tmp_path, "00")
-    network_alone = OdometerConfig(refine_iterations=0, stereo_depth=False)
-    odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=network_alone)
+@pytest.fixture(scope="module")
+def drive_10(tmp_path_factory) -> KittiSequence:
+    if not KITTI_10.is_file():
+        pytest.skip("../shared is absent")
+    root = tmp_path_factory.mktemp("drive_10")
+    synthesize(root, "00", FRAMES, (416, 128), seed=110, trajectory=KITTI_10)
+    return KittiSequence(root, "00")
+
+
+def test_the_shipped_network_alone_follows_the_motion(drive_10) -> None:
+    sequence = drive_10
+    odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=NETWORK_ALONE)
     depth = DepthEvaluation(DepthEvalConfig())
     poses = []
     for position, frame in enumerate(sequence.frames()):
@@ -57,6 +72,21 @@ def test_the_shipped_network_alone_follows_the_motion(tmp_path) -> None:
     assert motion["speed_error_percent"] < MAX_SPEED_ERROR_PERCENT, motion
     assert len(depth.images) == FRAMES
     assert depth.metrics()["abs_rel"] < MAX_DEPTH_ABS_REL, depth.metrics()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 11: version 2.2 reads its turns from the scene (docs/model.md, "
+    "'The appearance shortcut'); a model that passes turns this into a failure to remove",
+)
+def test_the_shipped_network_reads_the_motion_not_the_scene(drive_10) -> None:
+    """Played backwards, a pair must turn the other way (version 2.2 turned the same way)."""
+    odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=NETWORK_ALONE)
+    frames = list(drive_10.frames())
+    figures = reversal_agreement(odometer, frames, drive_10.poses, every=3).to_dict()
+    assert figures["pairs"] == 100
+    assert figures["reversal_correlation"] > MIN_REVERSAL_CORRELATION, figures
+    assert figures["motion_yaw_correlation"] > MIN_MOTION_PART_CORRELATION, figures
 
 
 @pytest.mark.parametrize("rig", ["kitti", "zed"])

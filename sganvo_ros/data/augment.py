@@ -13,6 +13,12 @@
   left one and vice versa, which is the same rectified rig in the mirrored world; ``cx``
   becomes ``W - 1 - cx`` and the poses become the mirrored right camera's,
   ``S T_world_right S`` with ``S = diag(-1, 1, 1, 1)``. The baseline is unchanged.
+* Time reversal (beyond the paper): the window played backwards, the same camera driving the
+  same world in reverse, so every motion becomes its inverse. A pose network that reads
+  the turn from how one image looks (where the road bends) instead of from how the two
+  images differ gives the same answer both ways and is wrong in half the windows; the
+  mirror flip cannot catch that, as it mirrors the road and the motion alike
+  (``docs/model.md``, "The appearance shortcut").
 """
 
 from __future__ import annotations
@@ -43,11 +49,17 @@ class AugmentConfig:
     rotation_probability: float = 0.5
     max_rotation_deg: float = 1.0
     swap_probability: float = 0.5
+    reverse_probability: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
             raise ValueError(f"enabled must be true or false, got {self.enabled!r}")
-        for name in ("jitter_probability", "rotation_probability", "swap_probability"):
+        for name in (
+            "jitter_probability",
+            "rotation_probability",
+            "swap_probability",
+            "reverse_probability",
+        ):
             value = getattr(self, name)
             if not (_is_number(value) and 0 <= value <= 1):
                 raise ValueError(f"{name} must be a probability from 0 to 1, got {value!r}")
@@ -192,6 +204,18 @@ def swap_and_flip(window: Window, right_poses: np.ndarray | None) -> Window:
     )
 
 
+def reverse_time(window: Window) -> Window:
+    """Play the window backwards: frame ``t`` becomes frame ``N - 1 - t``, poses alike."""
+    gt_pose = None if window.gt_pose is None else window.gt_pose[::-1].copy()
+    return Window(
+        np.ascontiguousarray(window.left[::-1]),
+        np.ascontiguousarray(window.right[::-1]),
+        window.intrinsics,
+        window.baseline,
+        gt_pose,
+    )
+
+
 def augment_window(window: Window, config: AugmentConfig, rng: np.random.Generator) -> Window:
     """Apply the configured augmentations, each drawn with its probability from ``rng``."""
     if not config.enabled:
@@ -214,4 +238,7 @@ def augment_window(window: Window, config: AugmentConfig, rng: np.random.Generat
         window = swap_and_flip(window, right_poses)
     if rng.random() < config.jitter_probability:
         window = colour_jitter(window, rng, config)
+    # Drawn only when enabled, so the windows of recipes without it stay as they were.
+    if config.reverse_probability > 0 and rng.random() < config.reverse_probability:
+        window = reverse_time(window)
     return window

@@ -5,7 +5,8 @@ refines the network's motion by direct photometric alignment under that depth
 (:mod:`sganvo_ros.vo.stereo_depth`, :mod:`sganvo_ros.vo.motion_refinement`). Neither uses ground
 truth, and both are far more accurate than the network is for most of its training. So on
 every training window they run on the same augmented images the network saw, started from
-the network's own estimates, and their results become extra targets: the matched
+the network's own estimates (or standing still, or those estimates backwards, whichever
+explains the images best), and their results become extra targets: the matched
 disparities for the depth network, the refined motions for the pose network
 (``LossWeights.depth_distillation_weight`` and ``pose_distillation_weight``). As the network
 improves, so do the refinement's starting points: teacher and student move together.
@@ -27,6 +28,33 @@ def _to_uint8(image: torch.Tensor) -> np.ndarray:
     """``[3, H, W]`` in [0, 1] -> ``[H, W, 3]`` uint8, what the block matcher takes."""
     scaled = (image.detach().float().clamp(0, 1) * 255.0).round().to(torch.uint8)
     return np.ascontiguousarray(scaled.permute(1, 2, 0).cpu().numpy())
+
+
+_TURN_OFFSETS_DEG = (-4.0, -2.0, 2.0, 4.0)
+
+
+def _turned(degrees: float, dtype: torch.dtype) -> torch.Tensor:
+    """Return a turn by ``degrees`` about the camera's vertical axis (y, down: optical frame)."""
+    angle = torch.deg2rad(torch.tensor(degrees, dtype=torch.float64))
+    turn = torch.eye(4, dtype=torch.float64)
+    turn[0, 0] = turn[2, 2] = torch.cos(angle)
+    turn[0, 2], turn[2, 0] = torch.sin(angle), -torch.sin(angle)
+    return turn.to(dtype)
+
+
+def _other_starts(start: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Return the starts besides the network's motion: still, it backwards, and it turned.
+
+    The alignment starts from whichever explains the coarsest level best, so the targets do
+    not depend on the network being nearly right. A network that reads its turn and step
+    from the scene gives a time-reversed window the forward motion, and from a step 2 m the
+    wrong way the alignment kept a wrong target for a third of such pairs (``docs/model.md``,
+    "The appearance shortcut"); with standing still and the motion backwards, for one in 60
+    and none of the same pairs forwards. The turned starts cover a turn the scene does not
+    show (the rotation augmentation's), a few degrees either way of the network's.
+    """
+    turns = (start @ _turned(offset, start.dtype) for offset in _TURN_OFFSETS_DEG)
+    return (torch.eye(4, dtype=start.dtype), torch.linalg.inv(start), *turns)
 
 
 class OdometerTeacher:
@@ -85,13 +113,15 @@ class OdometerTeacher:
                 depth = disparity_to_depth(
                     torch.from_numpy(fused_px)[None, None], k[0, 0], float(baseline[b])
                 )
+                start = outputs[t].t_prev_cur[b].detach().float().cpu()
                 refined = refine_motion(
                     source.detach().float().cpu()[None],
                     left[None],
                     depth,
-                    outputs[t].t_prev_cur[b].detach().float().cpu(),
+                    start,
                     k,
                     self.refinement,
+                    alternatives=_other_starts(start),
                 )
                 if refined.kept:
                     pose_vec[b, t] = mat_to_pose_vec(refined.motion[None].float())[0]
