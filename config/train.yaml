@@ -66,6 +66,7 @@ validation:
   max_frames: null       # frames per held-out drive (null: all)
   snippet_length: 5      # snippet ATE over 5 frames (SfMLearner's protocol)
   best_metric: network/t_rel  # best.pt keeps the lowest; train_loss when no drive gives it
+  reversal_every: 0      # > 0: every k-th pair also backwards (network/reversal_corr)
   odometer:              # OdometerConfig of the scored inference path (default: the node's)
     stereo_depth: false  # score the trained network's own depth, not the stereo matcher's
 

@@ -71,6 +71,7 @@ validation:
   max_frames: 200        # 200 frames (about 190 m) of the validation drive
   snippet_length: 5
   best_metric: network/t_rel  # the network alone picks best.pt, not the refinement
+  reversal_every: 0      # > 0: every k-th pair also backwards (network/reversal_corr)
   odometer:              # OdometerConfig of the scored odometer (default: the node's)
     stereo_depth: false  # score the trained network's own depth, not the stereo matcher's
 

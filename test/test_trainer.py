@@ -355,3 +355,16 @@ def test_depth_distillation_alone_refines_no_motion(drives, tmp_path):
     trainer = Trainer(_config(drives, tmp_path / "run", data={"val_bags": []}, losses=losses))
     scalars = trainer.train_iteration(next(trainer.windows.epoch(0)))
     assert scalars["train/g_depth_distillation"] > 0 and scalars["train/teacher_kept"] == 0
+
+
+def test_validation_can_run_each_pair_backwards(drives, tmp_path):
+    """``validation.reversal_every``: whether the network reads the motion, as a scalar."""
+    kitti = {"val_bags": [], "val_kitti": [{"path": str(drives["kitti"]), "sequence": "01"}]}
+    validation = {"reversal_every": 2, "best_metric": "network/appearance_share"}
+    trainer = Trainer(_config(drives, tmp_path / "run", data=kitti, validation=validation))
+    metrics = trainer.validator.evaluate(trainer.model)
+    for name in ("reversal_corr", "motion_yaw_corr"):
+        assert -1 <= metrics[f"network/{name}"] <= 1, metrics
+    assert 0 <= metrics["network/appearance_share"] and "odometer/reversal_corr" not in metrics
+    off = Trainer(_config(drives, tmp_path / "off", data=kitti))
+    assert "network/reversal_corr" not in off.validator.evaluate(off.model)

@@ -28,6 +28,7 @@ shortcut").
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -55,6 +56,12 @@ class ReversalAgreement:
     gt_yaw_deg: np.ndarray
     forward_m: np.ndarray
     backward_m: np.ndarray
+
+    @classmethod
+    def pool(cls, parts: list[ReversalAgreement]) -> ReversalAgreement:
+        """Join drives pair by pair, so every pair counts once."""
+        names = [field.name for field in dataclasses.fields(cls)]
+        return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in names))
 
     def to_dict(self) -> dict[str, float | int | None]:
         f, b, gt = self.forward_yaw_deg, self.backward_yaw_deg, self.gt_yaw_deg

@@ -138,7 +138,9 @@ class OptimSection:
 
 # Validation's metrics, lower is better; each is scored for both inference paths, as
 # ``network/NAME`` (the network alone, the paper's method) and ``odometer/NAME``. Validation
-# also logs ``PATH/yaw_corr`` (higher is better, sganvo_ros.evaluate.motion).
+# also logs ``PATH/yaw_corr`` (higher is better, sganvo_ros.evaluate.motion) and, with
+# ``reversal_every``, ``network/reversal_corr`` and ``network/motion_yaw_corr`` (higher is
+# better) and ``network/appearance_share`` (sganvo_ros.evaluate.reversal).
 PATH_METRICS = (
     "t_rel",
     "speed_err",
@@ -153,6 +155,7 @@ PATH_METRICS = (
 )
 LOWER_IS_BETTER = (
     *(f"{path}/{name}" for path in ("network", "odometer") for name in PATH_METRICS),
+    "network/appearance_share",
     "train_loss",
 )
 
@@ -169,6 +172,9 @@ class ValidationSection:
     :data:`LOWER_IS_BETTER`, the network alone's ``t_rel`` by default, so a refinement that
     hides a failing network cannot pick ``best.pt``; without held-out drives (or when they
     are too short for it, as ``t_rel`` needs 100 m) the epoch's mean training loss decides.
+    ``reversal_every`` > 0 also runs every such pair of each drive backwards through the
+    network alone (``network/reversal_corr``, ``motion_yaw_corr``, ``appearance_share``:
+    whether it reads the motion or the scene); it costs two more network steps a pair.
     """
 
     every_epochs: int = 1
@@ -176,6 +182,7 @@ class ValidationSection:
     max_frames: int | None = None
     snippet_length: int = 5
     best_metric: str = "network/t_rel"
+    reversal_every: int = 0
     odometer: OdometerConfig = field(default_factory=lambda: OdometerConfig(stereo_depth=False))
 
 
@@ -258,6 +265,7 @@ class TrainConfig:
             (self.logging.image_interval >= 1, "logging.image_interval"),
             (self.validation.every_epochs >= 1, "validation.every_epochs"),
             (self.validation.snippet_length >= 2, "validation.snippet_length"),
+            (self.validation.reversal_every >= 0, "validation.reversal_every (0 = off)"),
             (
                 self.validation.best_metric in LOWER_IS_BETTER,
                 f"validation.best_metric (one of {', '.join(LOWER_IS_BETTER)})",

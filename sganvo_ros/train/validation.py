@@ -9,6 +9,8 @@ network that stopped following the motion. Trajectories are
 scored with the evaluation package (KITTI devkit ``t_rel``/``r_rel``, ATE, snippet ATE);
 where the source has ground-truth depth (a KITTI folder's ``depth_2``) the Eigen-protocol depth
 metrics are added. Results pool over all drives: segment errors and frames count, not drives.
+With ``validation.reversal_every`` the network alone also runs every k-th pair backwards
+(:mod:`sganvo_ros.evaluate.reversal`): whether it reads the motion or guesses it from the scene.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.stereo_source import open_stereo_source
 from sganvo_ros.evaluate.depth import DepthEvalConfig, evaluate_depth_map
 from sganvo_ros.evaluate.motion import MotionAgreement, motion_agreement
+from sganvo_ros.evaluate.reversal import ReversalAgreement, reversal_agreement
 from sganvo_ros.evaluate.snippets import SnippetEvaluation, snippet_ate_matched
 from sganvo_ros.evaluate.trajectory import (
     OdometryEvalConfig,
@@ -49,6 +52,7 @@ LOGGER = logging.getLogger(__name__)
 # alone (the paper's method: its own motion chained, its own depth) and the odometer as
 # ``validation.odometer`` configures it (the network plus refinement, and fusion if on).
 PATHS = ("network", "odometer")
+NETWORK_ALONE = OdometerConfig(refine_iterations=0, stereo_depth=False)
 
 
 @dataclass
@@ -61,6 +65,7 @@ class DriveResult:
     motion: MotionAgreement | None = None
     depth: list[dict[str, float]] = field(default_factory=list)
     failed_frames: int = 0  # frames the odometer refused as non-finite; left out of scores
+    reversal: ReversalAgreement | None = None  # the network alone's pairs run both ways
 
 
 def _score_trajectory(
@@ -97,19 +102,24 @@ def run_drive(
     depth_of: Callable[[int], np.ndarray | None] | None = None,
     snippet_length: int = 5,
     odometer_config: OdometerConfig | None = None,
+    reversal_every: int = 0,
 ) -> dict[str, DriveResult]:
     """Step the odometer over ``frames``; score both :data:`PATHS` against the ground truth.
 
     ``depth_of(position)`` returns the ground-truth depth of the ``position``-th frame
-    (or None); without it no depth metrics are computed.
+    (or None); without it no depth metrics are computed. ``reversal_every`` > 0 keeps the
+    frames and runs every such pair forwards and backwards through the network alone.
     """
     odometer = Odometer(model, config=odometer_config, device=str(device))
     numbers: list[int] = []
     estimates: dict[str, list[np.ndarray]] = {path: [] for path in PATHS}
     results = {path: DriveResult(name=name) for path in PATHS}
     gt_numbers, gt_poses = [], []
+    kept: list[StereoFrame] = []
     depth_config = DepthEvalConfig()
     for position, frame in enumerate(frames):
+        if reversal_every > 0:
+            kept.append(frame)
         try:
             estimate = odometer.step(
                 frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
@@ -136,7 +146,25 @@ def run_drive(
         _score_trajectory(
             results[path], gt_numbers, gt_poses, numbers, estimates[path], snippet_length
         )
+    if reversal_every > 0:
+        results["network"].reversal = _reversal(model, kept, name, device, reversal_every)
     return results
+
+
+def _reversal(
+    model: SGANVO, frames: list[StereoFrame], name: str, device: torch.device, every: int
+) -> ReversalAgreement | None:
+    """Run the network alone on every ``every``-th pair both ways; None without poses."""
+    if len(frames) < 2 or any(frame.gt_pose is None for frame in frames):
+        LOGGER.warning("validation drive %s: no reversal figures (needs poses)", name)
+        return None
+    odometer = Odometer(model, config=NETWORK_ALONE, device=str(device))
+    poses = np.stack([frame.gt_pose for frame in frames])
+    try:
+        return reversal_agreement(odometer, frames, poses, every=every)
+    except FrameFailure as err:  # the main pass counted the frame: never a best.pt
+        LOGGER.warning("validation drive %s: no reversal figures (%s)", name, err)
+        return None
 
 
 def pool_results(results: list[DriveResult]) -> dict[str, float]:
@@ -164,6 +192,16 @@ def pool_results(results: list[DriveResult]) -> dict[str, float]:
         for key, name in (("yaw_correlation", "yaw_corr"), ("speed_error_percent", "speed_err")):
             if agreement[key] is not None:
                 metrics[name] = float(agreement[key])
+    reversals = [r.reversal for r in results if r.reversal is not None]
+    if reversals:
+        figures = ReversalAgreement.pool(reversals).to_dict()
+        for key, name in (
+            ("reversal_correlation", "reversal_corr"),
+            ("motion_yaw_correlation", "motion_yaw_corr"),
+            ("appearance_share", "appearance_share"),
+        ):
+            if figures[key] is not None:
+                metrics[name] = float(figures[key])
     snippets = [r.snippets for r in results if r.snippets is not None]
     if snippets:
         pooled_snippets = SnippetEvaluation.pool(snippets).to_dict()
@@ -194,6 +232,7 @@ class Validator:
         self.max_frames = config.validation.max_frames
         self.snippet_length = config.validation.snippet_length
         self.odometer = config.validation.odometer
+        self.reversal_every = config.validation.reversal_every
         self.device = device
         # Open every drive now: a missing or damaged one fails before the first iteration.
         for bag in self.bags:
@@ -210,7 +249,14 @@ class Validator:
                 frames = islice(source, self.max_frames)
                 results.append(
                     run_drive(
-                        model, frames, bag, self.device, None, self.snippet_length, self.odometer
+                        model,
+                        frames,
+                        bag,
+                        self.device,
+                        None,
+                        self.snippet_length,
+                        self.odometer,
+                        self.reversal_every,
                     )
                 )
             for folder in self.kitti:
@@ -225,6 +271,7 @@ class Validator:
                         sequence.depth,
                         self.snippet_length,
                         self.odometer,
+                        self.reversal_every,
                     )
                 )
         metrics = {}
