@@ -72,6 +72,30 @@ def test_kitti_folder_gives_trajectory_depth_and_scores(inputs, tmp_path, capsys
     assert network["odometry"]["ate_m"] > 0 and network["motion"]["frames"] == FRAMES - 1
     assert network["depth"]["images"] == FRAMES
     assert "network alone" in table
+    assert network["reversal"] is None  # off by default: a second pass
+
+
+def test_reversal_every_runs_the_network_alone_on_pairs_both_ways(inputs, tmp_path):
+    """What ``reversal_agreement`` gives on the same frames, streamed from the source."""
+    from sganvo_ros.data.kitti import KittiSequence
+    from sganvo_ros.evaluate.reversal import reversal_agreement
+
+    checkpoint, root, _ = inputs
+    out = tmp_path / "out"
+    args = ["run", "--checkpoint", str(checkpoint), "--bag", str(root), "--sequence", "00"]
+    assert main([*args, "--out", str(out), "--reversal-every", "3"]) == 0
+    reversal = json.loads((out / "metrics.json").read_text())["network"]["reversal"]
+    sequence = KittiSequence(root, "00")
+    network_alone = OdometerConfig(refine_iterations=0, stereo_depth=False)
+    expected = reversal_agreement(
+        Odometer.from_checkpoint(checkpoint, config=network_alone),
+        list(sequence.frames()),
+        sequence.poses,
+        every=3,
+    ).to_dict()
+    assert reversal["pairs"] == len(range(1, FRAMES, 3)) == expected["pairs"]
+    for name, value in expected.items():
+        assert reversal[name] == pytest.approx(value, abs=1e-9), name
 
 
 def test_bag_gives_the_same_trajectory_as_its_kitti_folder(inputs, tmp_path):

@@ -29,6 +29,7 @@ shortcut").
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -108,13 +109,25 @@ def reversal_agreement(
     """
     if len(frames) < 2:
         raise ValueError(f"reversal_agreement needs at least two frames, got {len(frames)}")
+    pairs = (
+        (frames[i - 1], frames[i], np.linalg.inv(gt_poses[i - 1]) @ gt_poses[i])
+        for i in range(1, len(frames), every)
+    )
+    return reversal_of_pairs(odometer, pairs)
+
+
+def reversal_of_pairs(
+    odometer: Odometer, pairs: Iterable[tuple[_Frame, _Frame, np.ndarray]]
+) -> ReversalAgreement:
+    """Run each ``(previous, current, true T_prev_cur)`` forward and backward (a stream)."""
     forward, backward, truth = [], [], []
-    for index in range(1, len(frames), every):
-        previous, current = frames[index - 1], frames[index]
+    for previous, current, true_motion in pairs:
         stamps = (previous.stamp_ns, current.stamp_ns)
         forward.append(_pair_motion(odometer, previous, current, stamps))
         backward.append(_pair_motion(odometer, current, previous, stamps))
-        truth.append(np.linalg.inv(gt_poses[index - 1]) @ gt_poses[index])
+        truth.append(true_motion)
+    if not truth:
+        raise ValueError("reversal_of_pairs: no pair to run")
     forward_steps, backward_steps = np.array(forward), np.array(backward)
     return ReversalAgreement(
         forward_yaw_deg=frame_yaw_deg(forward_steps),

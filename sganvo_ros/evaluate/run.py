@@ -61,6 +61,7 @@ from sganvo_ros.evaluate.trajectory import (
 from sganvo_ros.pose_file import write_poses
 
 if TYPE_CHECKING:  # torch, imported only by a run
+    from sganvo_ros.model import SGANVO
     from sganvo_ros.vo.odometer import Odometer
 
 LOG = logging.getLogger(__name__)
@@ -231,6 +232,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--align", choices=ALIGNMENTS, default="none", help="trajectory alignment before scoring"
+    )
+    parser.add_argument(
+        "--reversal-every",
+        type=int_in_range(0),
+        default=0,
+        help="also run every k-th frame pair forwards and backwards through the network alone: "
+        "does it read the motion or guess it from the scene? (0 = off; a second pass, four "
+        "network steps a pair)",
     )
     parser.add_argument(
         "--threads",
@@ -421,6 +430,10 @@ def _run_into(args: argparse.Namespace, odometer: Odometer, name: str, out: Path
                 )
     else:
         LOG.warning("%s has no ground-truth poses: odometry is not scored", args.bag)
+    scored = parts["network"]["motion"] is not None
+    parts["network"]["reversal"] = (
+        _reversal(args, odometer.model) if args.reversal_every and scored else None
+    )
     report: dict = {
         "checkpoint": str(args.checkpoint),
         "source": str(args.bag),
@@ -441,3 +454,24 @@ def _run_into(args: argparse.Namespace, odometer: Odometer, name: str, out: Path
     }
     (out / "metrics.json").write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     return report
+
+
+def _reversal(args: argparse.Namespace, model: SGANVO) -> dict:
+    """Run the network alone on every ``--reversal-every``-th pair, forwards and backwards."""
+    from sganvo_ros.data.stereo_source import open_stereo_source
+    from sganvo_ros.evaluate.reversal import reversal_of_pairs
+    from sganvo_ros.vo.odometer import Odometer, OdometerConfig
+
+    network_alone = Odometer(
+        model, config=OdometerConfig(refine_iterations=0, stereo_depth=False), device=args.device
+    )
+
+    def pairs():
+        source = open_stereo_source(args.bag, args.sequence, cameras=args.cameras)
+        previous = None
+        for position, frame in enumerate(tqdm(source, desc="pairs both ways", unit="frame")):
+            if previous is not None and (position - 1) % args.reversal_every == 0:
+                yield previous, frame, np.linalg.inv(previous.gt_pose) @ frame.gt_pose
+            previous = frame
+
+    return reversal_of_pairs(network_alone, pairs()).to_dict()
