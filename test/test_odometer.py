@@ -468,13 +468,23 @@ def test_the_refinement_also_starts_from_the_last_motion(monkeypatch):
     calls = _recording_refinement(monkeypatch)
     frame_to_frame = OdometerConfig(keyframe_max_flow_px=0.0)
     estimates = _run(Odometer(tiny_model(), frame_to_frame), FRAMES[:4])
-    assert calls[0]["guesses"] == []  # the second frame: no motion before it
+    _assert_starts_without_a_last_motion(calls[0])  # the second frame: no motion before it
     for call, before in zip(calls[1:], estimates[1:], strict=False):
         (guess,) = call["guesses"]
         np.testing.assert_allclose(guess.double().numpy(), before.t_prev_cur, atol=1e-6)
     calls.clear()
     _run(Odometer(tiny_model(), replace(frame_to_frame, try_last_motion=False)), FRAMES[:4])
-    assert all(call["guesses"] == [] for call in calls)
+    for call in calls:
+        _assert_starts_without_a_last_motion(call)
+
+
+def _assert_starts_without_a_last_motion(call: dict) -> None:
+    """Standing still and the network's guess backwards (``test_shipped_model.py``: why)."""
+    still, backwards = call["guesses"]
+    np.testing.assert_array_equal(still.numpy(), np.eye(4))
+    np.testing.assert_allclose(
+        (backwards.double() @ call["start"].double()).numpy(), np.eye(4), atol=1e-6
+    )
 
 
 def test_the_refinement_aligns_under_the_measured_pixels_alone(monkeypatch):

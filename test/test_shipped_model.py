@@ -28,6 +28,7 @@ from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate
 from sganvo_ros.evaluate.motion import motion_agreement
 from sganvo_ros.evaluate.reversal import reversal_agreement
 from sganvo_ros.evaluate.trajectory import match_trajectories
+from sganvo_ros.vo import odometer as odometer_module
 from sganvo_ros.vo.network_input import cropped
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
@@ -87,6 +88,33 @@ def test_the_shipped_network_reads_the_motion_not_the_scene(drive_10) -> None:
     assert figures["pairs"] == 100
     assert figures["reversal_correlation"] > MIN_REVERSAL_CORRELATION, figures
     assert figures["motion_yaw_correlation"] > MIN_MOTION_PART_CORRELATION, figures
+
+
+def _first_step_backwards(odometer: Odometer, sequence: KittiSequence, later: int) -> float:
+    """Return the error (m) of the step from frame ``later`` back to ``later - 1``, fresh."""
+    odometer.reset()
+    step = []
+    images = (sequence.frame(later), sequence.frame(later - 1))
+    stamps = (images[1].stamp_ns, images[0].stamp_ns)
+    for frame, stamp_ns in zip(images, stamps, strict=True):
+        estimate = odometer.step(
+            frame.left, frame.right, frame.intrinsics, stamp_ns, frame.baseline
+        )
+        step.append(estimate.t_odom_cam)
+    estimated = np.linalg.inv(step[0]) @ step[1]
+    truth = np.linalg.inv(sequence.poses[later]) @ sequence.poses[later - 1]
+    return float(np.linalg.norm((np.linalg.inv(truth) @ estimated)[:3, 3]))
+
+
+def test_a_camera_that_reverses_from_the_start_is_followed(drive_10, monkeypatch) -> None:
+    """The network says "forward" to a reversing camera; the first step must not follow it."""
+    odometer = Odometer.from_checkpoint(shipped_checkpoint())
+    starts = range(2, FRAMES, 15)  # 20 first steps backwards, each from a fresh odometer
+    errors = [_first_step_backwards(odometer, drive_10, later) for later in starts]
+    assert max(errors) < 0.05, errors
+    monkeypatch.setattr(odometer_module, "_starts_without_a_last_motion", lambda start: [])
+    alone = [_first_step_backwards(odometer, drive_10, later) for later in starts]
+    assert max(alone) > 0.5, alone  # from the network's guess alone some go astray
 
 
 @pytest.mark.parametrize("rig", ["kitti", "zed"])

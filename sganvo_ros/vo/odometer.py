@@ -329,6 +329,17 @@ def _rigid_float64(transform: torch.Tensor) -> np.ndarray:
     return pose_vec_to_mat(mat_to_pose_vec(transform.double())).cpu().numpy()
 
 
+def _starts_without_a_last_motion(start: torch.Tensor) -> list[torch.Tensor]:
+    """Return the starts besides the network's guess when no last motion can outvote it.
+
+    The shipped network reads its motion from the scene: to a camera that reverses it says
+    "forward", and from that guess alone the first step of t10b played backwards came out
+    2.9 m off, the whole drift of that drive (``docs/model.md``, "The appearance
+    shortcut"). Standing still and the guess backwards cost one coarse cost each.
+    """
+    return [torch.eye(4, dtype=start.dtype, device=start.device), torch.linalg.inv(start)]
+
+
 class Odometer:
     """Stateful SGANVO inference over one image stream (batch of one)."""
 
@@ -639,10 +650,11 @@ class Odometer:
             blur_px=blur_px,
         )
         last = self._last_motion if self.config.try_last_motion else None
+        others = _starts_without_a_last_motion(start) if last is None else [last]
         keyframe = self._keyframe
         if keyframe is not None and keyframe.image.shape == view.image.shape:
             t_key_prev = keyframe.t_key_prev
-            guesses = [t_key_prev @ m.double() for m in [start, *([] if last is None else [last])]]
+            guesses = [t_key_prev @ m.double() for m in [start, *others]]
             result = refine_motion(
                 keyframe.image,
                 view.image,
@@ -665,7 +677,7 @@ class Odometer:
             start,
             view.intrinsics,
             config,
-            [] if last is None else [last],
+            others,
             fx_baseline=fx_baseline,
         )
         return result, result.motion, None
