@@ -10,15 +10,16 @@ first 150 alone 0.89 and 21 %: the bars hold for a drive, not for every stretch 
 Its own depth, scored as ``sganvo-eval run`` scores it, must keep issue 11's Abs Rel < 0.20
 (version 2.1: 0.266; version 2.2, whose depth network was fine-tuned alone: 0.193).
 Each pair of the drive played backwards must turn the other way
-(``sganvo_ros.evaluate.reversal``): version 2.2 reads its turns from the scene and fails
-that, an expected failure until a model passes. Skipped when ``../shared`` (the real
-trajectories) is absent.
+(``sganvo_ros.evaluate.reversal``): version 2.2 read its turns from the scene and failed
+that (reversal correlation -0.94), version 2.3 reads the motion. Skipped when ``../shared``
+(the real trajectories) is absent.
 """
 
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data.camera_rig import make_rig
@@ -75,11 +76,6 @@ def test_the_shipped_network_alone_follows_the_motion(drive_10) -> None:
     assert depth.metrics()["abs_rel"] < MAX_DEPTH_ABS_REL, depth.metrics()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 11: version 2.2 reads its turns from the scene (docs/model.md, "
-    "'The appearance shortcut'); a model that passes turns this into a failure to remove",
-)
 def test_the_shipped_network_reads_the_motion_not_the_scene(drive_10) -> None:
     """Played backwards, a pair must turn the other way (version 2.2 turned the same way)."""
     odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=NETWORK_ALONE)
@@ -107,14 +103,28 @@ def _first_step_backwards(odometer: Odometer, sequence: KittiSequence, later: in
 
 
 def test_a_camera_that_reverses_from_the_start_is_followed(drive_10, monkeypatch) -> None:
-    """The network says "forward" to a reversing camera; the first step must not follow it."""
+    """A network that says "forward" to a reversing camera must not lead the first step.
+
+    Version 2.2 did, from the scene; version 2.3 reads the motion, so the wrong guess is
+    made here by playing the network's own guess backwards.
+    """
     odometer = Odometer.from_checkpoint(shipped_checkpoint())
     starts = range(2, FRAMES, 15)  # 20 first steps backwards, each from a fresh odometer
     errors = [_first_step_backwards(odometer, drive_10, later) for later in starts]
     assert max(errors) < 0.05, errors
+    network_step = odometer.model.step
+
+    def the_wrong_way(*args, **kwargs):
+        out, state = network_step(*args, **kwargs)
+        out.t_prev_cur = torch.linalg.inv(out.t_prev_cur)
+        return out, state
+
+    monkeypatch.setattr(odometer.model, "step", the_wrong_way)
+    misled = [_first_step_backwards(odometer, drive_10, later) for later in starts]
+    assert max(misled) < 0.05, misled
     monkeypatch.setattr(odometer_module, "_starts_without_a_last_motion", lambda start: [])
     alone = [_first_step_backwards(odometer, drive_10, later) for later in starts]
-    assert max(alone) > 0.5, alone  # from the network's guess alone some go astray
+    assert max(alone) > 0.5, alone  # from the wrong guess alone some go astray
 
 
 @pytest.mark.parametrize("rig", ["kitti", "zed"])

@@ -332,10 +332,11 @@ def _rigid_float64(transform: torch.Tensor) -> np.ndarray:
 def _starts_without_a_last_motion(start: torch.Tensor) -> list[torch.Tensor]:
     """Return the starts besides the network's guess when no last motion can outvote it.
 
-    The shipped network reads its motion from the scene: to a camera that reverses it says
-    "forward", and from that guess alone the first step of t10b played backwards came out
-    2.9 m off, the whole drift of that drive (``docs/model.md``, "The appearance
-    shortcut"). Standing still and the guess backwards cost one coarse cost each.
+    A network that reads its motion from the scene (the shipped one up to version 2.2) says
+    "forward" to a camera that reverses, and from that guess alone the first step of t10b
+    played backwards came out 2.9 m off, the whole drift of that drive (``docs/model.md``,
+    "The appearance shortcut"). Standing still and the guess backwards cost one coarse
+    cost each.
     """
     return [torch.eye(4, dtype=start.dtype, device=start.device), torch.linalg.inv(start)]
 
