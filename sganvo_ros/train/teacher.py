@@ -14,10 +14,12 @@ improves, so do the refinement's starting points: teacher and student move toget
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 
-from sganvo_ros.geometry import disparity_to_depth, mat_to_pose_vec
+from sganvo_ros.geometry import disparity_to_depth, increment_to_mat, mat_to_pose_vec
 from sganvo_ros.losses import DistillationTargets
 from sganvo_ros.model import SGANVOConfig, StepOutput
 from sganvo_ros.vo.motion_refinement import RefinementConfig, refine_motion
@@ -35,11 +37,9 @@ _TURN_OFFSETS_DEG = (-4.0, -2.0, 2.0, 4.0)
 
 def _turned(degrees: float, dtype: torch.dtype) -> torch.Tensor:
     """Return a turn by ``degrees`` about the camera's vertical axis (y, down: optical frame)."""
-    angle = torch.deg2rad(torch.tensor(degrees, dtype=torch.float64))
-    turn = torch.eye(4, dtype=torch.float64)
-    turn[0, 0] = turn[2, 2] = torch.cos(angle)
-    turn[0, 2], turn[2, 0] = torch.sin(angle), -torch.sin(angle)
-    return turn.to(dtype)
+    return increment_to_mat(torch.tensor([0.0, 0.0, 0.0, 0.0, math.radians(degrees), 0.0])).to(
+        dtype
+    )
 
 
 def _other_starts(start: torch.Tensor) -> tuple[torch.Tensor, ...]:
