@@ -31,12 +31,14 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from sganvo_ros.evaluate.motion import frame_yaw_deg
-from sganvo_ros.vo.odometer import Odometer
+
+if TYPE_CHECKING:  # torch, needed only by the caller's odometer
+    from sganvo_ros.vo.odometer import Odometer
 
 _FLAT = 1e-9
 
