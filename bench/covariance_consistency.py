@@ -5,32 +5,36 @@ This runs the odometer over drives of ``config/shipped_drives.yaml`` (rendered i
 ``--data`` when missing) and compares each frame's motion error with its reported
 covariance (:mod:`sganvo_ros.evaluate.consistency`):
 
-1. **Calibration**, on training drives of KITTI's rig (``--calibrate``) and, as a set of
-   their own, on two drives of KITTI's rig that wait and then creep off
-   (``--calibrate-creep``, rendered here with seeds of their own): the alignment's
-   covariance is ``kappa sigma^2 H^-1`` plus the depth's term of a disparity noise of
-   ``sigma_d`` px (:mod:`sganvo_ros.vo.covariance`); ``kappa`` and ``sigma_d`` are fitted so
-   that the median NEES of the translation and of the rotation part each equal the
-   chi-square median of 3 degrees of freedom, in each set (at speed the depth's term
-   dominates and leaves ``kappa`` free; creeping, without parallax, the photometric term is
-   all there is, and fixes it); then the decorrelation (the share of each
-   axis's own variance added independently) so that the median NEES of all six axes together
-   equals chi-square's median of 6. The two parts alone cannot see how far the alignment
-   over-trusts some combinations of axes (the pitch with the vertical motion, the yaw with
-   the sideways one): there the parts were right and the whole too sure. The median, not the
+1. **Calibration**, for each stereo matcher on drives it runs on: block matching on
+   training drives of KITTI's rig (``--calibrate``) and, as a set of their own, on two
+   drives of KITTI's rig that wait and then creep off (``--calibrate-creep``); semi-global
+   matching on drives through three robot rigs (``--calibrate-rigs``), both rendered here
+   with seeds of their own. The alignment's covariance is ``kappa sigma^2 H^-1`` plus the
+   depth's terms of a disparity noise of ``sigma_d`` px at each pixel and of one disparity
+   offset of ``sigma_c`` px shared by all (:mod:`sganvo_ros.vo.covariance`). ``kappa`` (one
+   for all) and each matcher's ``sigma_d`` and ``sigma_c`` are fitted so that the median
+   NEES of the translation and of the rotation part each equal the chi-square median of 3
+   degrees of freedom, in each set (at speed the depth's terms dominate and leave ``kappa``
+   free; creeping, without parallax, the photometric term is all there is, and fixes it);
+   then each matcher's decorrelation (the share of each axis's own variance added
+   independently) so that the median NEES of all six axes together equals chi-square's
+   median of 6. The two parts alone cannot see how far the alignment over-trusts some
+   combinations of axes (the pitch with the vertical motion, the yaw with the sideways
+   one): there the parts were right and the whole too sure. The median, not the
    likelihood: the errors have heavy tails (a sharp corner where the alignment settles in
    the wrong minimum), and a Gaussian fit lets those few frames inflate every other frame's
    covariance (maximum likelihood gave kappa 178 and a held-out NEES of 0.2 on the drives
    without such corners).
-2. **Consistency**, on the held-out test drives (``--test``) and on drives through robot stereo
-   rigs that no calibration saw (``--rig-test``, rendered here with seeds of their own: a
-   ZED-, a RealSense- and an OAK-D-like camera, and a ZED and KITTI's rig on a robot that
-   waits, then creeps, the latter also through pixels that integrate the light, 3x3 rays
-   each), one row per covariance: the network alone (the paper's method, no
-   refinement and no fusion) with the fixed fallback, which is all it has; the default
-   odometer with the fixed fallback (what the node published before), with the photometric
-   term alone (``sigma^2 H^-1``), with the shipped factors but no decorrelation, with the
-   factors fitted in step 1, and with the factors ``OdometerConfig`` ships.
+2. **Consistency**, on the held-out test drives (``--test``) and on held-out drives through
+   robot stereo rigs (``--rig-test``, rendered here with seeds of their own: a ZED-, a
+   RealSense- and an OAK-D-like camera, and a ZED and KITTI's rig on a robot that waits,
+   then creeps, the latter also through pixels that integrate the light, 3x3 rays each), one
+   row per covariance: the network alone (the paper's method, no refinement and no fusion)
+   with the fixed fallback, which is all it has; the default odometer with the fixed
+   fallback, with the photometric term alone (``sigma^2 H^-1``), with the previous version's
+   factors (one ``sigma_d`` of 1.7 px for every matcher, no offset), with the factors fitted
+   in step 1 without the offset's term, with the shipped factors but no decorrelation, with
+   the factors fitted in step 1, and with the factors ``OdometerConfig`` ships.
 
 Every row scores the same frames: a frame without an alignment covariance (the refinement
 was not kept) carries the fixed fallback in every row of the odometer, as the odometer does.
@@ -46,8 +50,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,23 +70,38 @@ from sganvo_ros.data.synth import synthesize
 from sganvo_ros.data.synth_sensor import SensorModel
 from sganvo_ros.evaluate.consistency import CovarianceConsistency, motion_error
 from sganvo_ros.evaluate.table import format_table
-from sganvo_ros.vo.covariance import calibrated_covariance
+from sganvo_ros.vo.covariance import StereoNoise, calibrated_covariance
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig, fixed_step_covariance
+from sganvo_ros.vo.stereo_depth import MATCHERS
 
 LOG = logging.getLogger("covariance_consistency")
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
-KAPPAS = np.logspace(-2.0, 3.0, 101)
-DISPARITY_STDDEVS = np.linspace(0.0, 5.0, 101)  # px
+# The coarse grids of the fit; each is searched again, finer, around its best value.
+KAPPAS = np.logspace(-2.0, 3.0, 26)
+DISPARITY_STDDEVS = np.linspace(0.0, 5.0, 26)  # px
+DISPARITY_OFFSETS = np.concatenate([[0.0], np.logspace(-3.0, 0.0, 16)])  # px
 DECORRELATIONS = np.linspace(0.0, 0.5, 101)
+FINER_ROUNDS = 2
+# The covariance of the version before: one disparity noise for every matcher, no offset.
+BEFORE = StereoNoise(stddev_px=1.7, offset_px=0.0, decorrelation=0.03)
 # (name, sganvo-synth --rig, --profile, seed, --pixel-samples): KITTI's rig creeping, for the
-# calibration
+# calibration of block matching
 CREEP_CALIBRATIONS = (
     ("creep_kitti_5300", "kitti", "slow_start", 5300, 1),
     ("creep_kitti_5301", "kitti", "slow_start", 5301, 1),
 )
-# (name, sganvo-synth --rig, --profile, seed, --pixel-samples): rigs no calibration drive was
-# filmed through. The last is slow_start_kitti again through pixels that integrate the light
+# The same for semi-global matching, which the robot rigs get: two drives through each.
+RIG_CALIBRATIONS = (
+    ("cal_zed", "zed", "random", 5210, 1),
+    ("cal_d435", "realsense_d435", "random", 5211, 1),
+    ("cal_oak_d", "oak_d", "random", 5212, 1),
+    ("cal_zed_b", "zed", "random", 5213, 1),
+    ("cal_d435_b", "realsense_d435", "random", 5214, 1),
+    ("cal_oak_d_b", "oak_d", "random", 5215, 1),
+)
+# (name, sganvo-synth --rig, --profile, seed, --pixel-samples): held-out rig drives. The
+# last is slow_start_kitti again through pixels that integrate the light
 # (3x3 rays each): the one-ray renderer's aliased edges jump as the camera moves by a fraction
 # of a pixel, and at a creep that, not the odometer, is most of the error. It is left out of
 # the pools, which stay comparable with earlier runs.
@@ -101,8 +122,10 @@ class Frame:
 
     estimate: np.ndarray
     truth: np.ndarray
-    terms: tuple[np.ndarray, np.ndarray] | None  # photometric and depth term; None: fallback
+    # photometric, depth-noise and depth-offset terms; None: the fixed fallback
+    terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None
     fixed: np.ndarray  # the fixed fallback for this frame
+    matcher: str | None  # the drive's stereo matcher, whose noise it takes; None: no stereo
 
 
 @dataclass
@@ -116,11 +139,14 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
     odometer.reset()
     result = DrivePass()
     previous_gt = None
+    matcher = None
     for position in tqdm(range(min(frames, len(sequence))), desc="frames", leave=False):
         frame = sequence.frame(position)
         estimate = odometer.step(
             frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
         )
+        if odometer.config.stereo_depth and odometer.stereo_fusion is not None:
+            matcher = odometer.stereo_fusion.config.matcher
         if estimate.covariance_source in ("first", "lost"):
             result.unscored.skip(estimate.covariance_source)
         else:
@@ -130,6 +156,7 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
                     np.linalg.inv(previous_gt) @ frame.gt_pose,
                     estimate.step_covariance_terms,
                     fixed_step_covariance(odometer.config, estimate.stereo_residual),
+                    matcher,
                 )
             )
         if estimate.covariance_source != "lost":
@@ -139,34 +166,31 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
 
 @dataclass(frozen=True)
 class Factors:
-    """The covariance's calibrated factors (``OdometerConfig.covariance_*``)."""
+    """The covariance's calibrated factors: ``covariance_scale`` and each matcher's noise."""
 
     scale: float
-    disparity_stddev_px: float
-    decorrelation: float
+    noise: dict[str, StereoNoise]
 
     @classmethod
     def shipped(cls, config: OdometerConfig) -> Factors:
-        return cls(
-            config.covariance_scale,
-            config.covariance_disparity_stddev_px,
-            config.covariance_decorrelation,
-        )
+        return cls(config.covariance_scale, {m: config.matcher_noise(m) for m in MATCHERS})
 
     def label(self) -> str:
-        return (
-            f"kappa {self.scale:.3g}, sigma_d {self.disparity_stddev_px:.3g} px, "
-            f"decorrelation {self.decorrelation:.3g}"
-        )
+        def one(matcher: str) -> str:
+            noise = self.noise[matcher]
+            return (
+                f"{matcher}: sigma_d {noise.stddev_px:.3g} px, sigma_c {noise.offset_px:.3g} "
+                f"px, decorrelation {noise.decorrelation:.3g}"
+            )
+
+        return f"kappa {self.scale:.3g}; " + "; ".join(one(m) for m in self.noise)
 
 
 def calibrated(frame: Frame, factors: Factors) -> np.ndarray:
     """Return the covariance the odometer reports for this frame with these factors."""
     if frame.terms is None:
         return frame.fixed
-    return calibrated_covariance(
-        *frame.terms, factors.scale, factors.disparity_stddev_px, factors.decorrelation
-    )
+    return calibrated_covariance(*frame.terms, factors.scale, factors.noise[frame.matcher])
 
 
 def _chi2_miss(covariance: np.ndarray, errors: np.ndarray, part: slice) -> float:
@@ -177,47 +201,77 @@ def _chi2_miss(covariance: np.ndarray, errors: np.ndarray, part: slice) -> float
     return np.log(median / CHI2_MEDIAN[part.stop - part.start]) ** 2
 
 
-def _stacked(frames: list[Frame]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return the photometric terms, depth terms and motion errors of the aligned frames."""
+def _stacked(frames: list[Frame]) -> tuple[np.ndarray, ...]:
+    """Return the three covariance terms and the motion errors of the aligned frames."""
     aligned = [f for f in frames if f.terms is not None]
     if not aligned:
         raise SystemExit("error: a calibration set has no frame with an alignment covariance")
-    return (
-        np.stack([f.terms[0] for f in aligned]),
-        np.stack([f.terms[1] for f in aligned]),
-        np.stack([motion_error(f.estimate, f.truth) for f in aligned]),
-    )
+    terms = [np.stack([f.terms[k] for f in aligned]) for k in range(3)]
+    return (*terms, np.stack([motion_error(f.estimate, f.truth) for f in aligned]))
 
 
-def fit_factors(*frame_sets: list[Frame]) -> Factors:
-    """Fit the factors on sets of calibration frames, a step at a time.
+def _finer(grid: np.ndarray, best: float, points: int = 9) -> np.ndarray:
+    """Return a grid of ``points`` values between ``best``'s neighbours in ``grid``."""
+    index = int(np.argmin(np.abs(grid - best)))
+    low, high = grid[max(index - 1, 0)], grid[min(index + 1, len(grid) - 1)]
+    return np.linspace(low, high, points)
 
-    ``kappa`` and ``sigma_d`` whose median translation and rotation NEES match chi-square's,
-    then the decorrelation whose median NEES of all six axes does; each set's misses count
-    on their own, so a small set is not outvoted. A set of a camera that creeps is what
-    fixes ``kappa``: at speed the depth's term dominates and any ``kappa`` from 0.01 to 0.5
-    fits as well, while without parallax the photometric term is all there is.
+
+def _grid_search(miss: Callable[..., float], grids: list[np.ndarray]) -> tuple[float, ...]:
+    """Return the grid point of least ``miss``, searched again on finer grids around it."""
+    best = min(itertools.product(*grids), key=lambda point: miss(*point))
+    for _ in range(FINER_ROUNDS):
+        grids = [_finer(grid, value) for grid, value in zip(grids, best, strict=True)]
+        best = min(itertools.product(*grids), key=lambda point: miss(*point))
+    return tuple(float(value) for value in best)
+
+
+def fit_factors(frame_sets: dict[str, list[list[Frame]]], offset: bool = True) -> Factors:
+    """Fit the factors on sets of calibration frames, by the matcher they were matched with.
+
+    ``kappa`` (shared) and each matcher's ``sigma_d`` and ``sigma_c`` (0 without
+    ``offset``) whose median translation and rotation NEES match chi-square's, then each
+    matcher's decorrelation whose median NEES of all six axes does; each set's misses
+    count on their own, so a small set is not outvoted. A set of a camera that creeps is
+    what fixes ``kappa``: at speed the depth's terms dominate and any ``kappa`` from 0.01 to
+    0.5 fits as well, while without parallax the photometric term is all there is.
     """
-    sets = [_stacked(frames) for frames in frame_sets]
+    sets = {
+        matcher: [_stacked(frames) for frames in group] for matcher, group in frame_sets.items()
+    }
+    parts = [slice(0, 3), slice(3, 6)]
+    offsets = DISPARITY_OFFSETS if offset else np.zeros(1)
 
-    def miss(kappa: float, disparity_stddev: float, share: float, parts: list[slice]) -> float:
+    def miss(matcher: str, kappa: float, noise: StereoNoise, over: list[slice]) -> float:
         return sum(
-            _chi2_miss(
-                calibrated_covariance(photometric, depth, kappa, disparity_stddev, share),
-                errors,
-                part,
-            )
-            for photometric, depth, errors in sets
-            for part in parts
+            _chi2_miss(calibrated_covariance(*terms, kappa, noise), errors, part)
+            for *terms, errors in sets[matcher]
+            for part in over
         )
 
-    parts = [slice(0, 3), slice(3, 6)]
-    best = min(
-        ((float(k), float(s)) for s in DISPARITY_STDDEVS for k in KAPPAS),
-        key=lambda factors: miss(*factors, 0.0, parts),
-    )
-    share = min(DECORRELATIONS, key=lambda share: miss(*best, share, [slice(0, 6)]))
-    return Factors(*best, float(share))
+    def noise_at(matcher: str, kappa: float, grids: list[np.ndarray]) -> StereoNoise:
+        def noise_miss(stddev: float, offset_px: float) -> float:
+            return miss(matcher, kappa, StereoNoise(stddev, offset_px, 0.0), parts)
+
+        return StereoNoise(*_grid_search(noise_miss, grids), 0.0)
+
+    def kappa_miss(kappa: float) -> float:
+        return sum(
+            miss(m, kappa, noise_at(m, kappa, [DISPARITY_STDDEVS, offsets]), parts) for m in sets
+        )
+
+    (kappa,) = _grid_search(kappa_miss, [KAPPAS])
+    noise = {}
+    for matcher in sets:
+        fitted = noise_at(matcher, kappa, [DISPARITY_STDDEVS, offsets])
+        share = min(
+            DECORRELATIONS,
+            key=lambda d: miss(
+                matcher, kappa, dataclasses.replace(fitted, decorrelation=d), [slice(0, 6)]
+            ),
+        )
+        noise[matcher] = dataclasses.replace(fitted, decorrelation=float(share))
+    return Factors(kappa, noise)
 
 
 def score(passes: list[DrivePass], covariance_of) -> dict:
@@ -237,9 +291,7 @@ def plot(path: Path, frames: list[Frame], factors: Factors) -> None:
     figure = Figure(figsize=(9, 4), dpi=110)
     for column, (axis, label, unit) in enumerate(((2, "forward z", "m"), (4, "yaw", "rad"))):
         ax = figure.add_subplot(1, 2, column + 1)
-        sigma = np.array(
-            [np.sqrt(calibrated(f, factors)[axis, axis]) for f in frames]
-        )
+        sigma = np.array([np.sqrt(calibrated(f, factors)[axis, axis]) for f in frames])
         error = np.array([abs(motion_error(f.estimate, f.truth)[axis]) for f in frames])
         ax.loglog(sigma, np.maximum(error, 1e-9), ".", ms=3, alpha=0.5)
         low, high = sigma.min() * 0.5, sigma.max() * 2
@@ -283,6 +335,10 @@ def main() -> int:
         "--calibrate-creep", nargs="*", default=[name for name, *_ in CREEP_CALIBRATIONS],
         help="drives of KITTI's rig creeping, rendered here, a calibration set of their own",
     )  # fmt: skip
+    parser.add_argument(
+        "--calibrate-rigs", nargs="*", default=[name for name, *_ in RIG_CALIBRATIONS],
+        help="drives through robot rigs, rendered here: semi-global matching's calibration set",
+    )  # fmt: skip
     parser.add_argument("--calibration-frames", type=int, default=150)
     parser.add_argument("--frames", type=int, default=300, help="frames of each test drive")
     parser.add_argument(
@@ -308,7 +364,7 @@ def main() -> int:
 
     def rig_pass(name: str, frames: int) -> DrivePass:
         _, rig, profile, seed, samples = next(
-            r for r in (*RIG_TESTS, *CREEP_CALIBRATIONS) if r[0] == name
+            r for r in (*RIG_TESTS, *CREEP_CALIBRATIONS, *RIG_CALIBRATIONS) if r[0] == name
         )
         root = args.rig_data / f"{name}_{frames}"
         if not (root / "poses" / "00.txt").is_file():
@@ -326,24 +382,36 @@ def main() -> int:
 
     calibration = [drive_pass(name, args.calibration_frames) for name in args.calibrate]
     creeps = [rig_pass(name, args.calibration_frames) for name in args.calibrate_creep]
-    sets = [[f for p in calibration for f in p.frames]]
-    if creeps:
-        sets.append([f for p in creeps for f in p.frames])
-    fitted = fit_factors(*sets)
-    LOG.info(
-        "fitted on %s: %s", ", ".join([*args.calibrate, *args.calibrate_creep]), fitted.label()
-    )
+    rigs = [rig_pass(name, args.calibration_frames) for name in args.calibrate_rigs]
+    sets: dict[str, list[list[Frame]]] = {}
+    for group in (calibration, creeps, rigs):
+        frames = [f for p in group for f in p.frames]
+        for matcher in sorted({f.matcher for f in frames}):
+            sets.setdefault(matcher, []).append([f for f in frames if f.matcher == matcher])
+    fitted = fit_factors(sets)
+    fitted_without_offset = fit_factors(sets, offset=False)
+    names = [*args.calibrate, *args.calibrate_creep, *args.calibrate_rigs]
+    LOG.info("fitted on %s: %s", ", ".join(names), fitted.label())
     tests = test_passes()
     odometer.reconfigure(network_config)
     networks = test_passes()
 
     shipped_factors = Factors.shipped(shipped)
-    correlated = dataclasses.replace(shipped_factors, decorrelation=0.0)
+    correlated = Factors(
+        shipped_factors.scale,
+        {m: dataclasses.replace(n, decorrelation=0.0) for m, n in shipped_factors.noise.items()},
+    )
+    photometric = Factors(1.0, {m: StereoNoise(0.0, 0.0, 0.0) for m in MATCHERS})
+    before = Factors(0.63, dict.fromkeys(MATCHERS, BEFORE))
     covariances = {
         "the network alone: fixed fallback": None,
         "default odometer: fixed fallback": lambda f: f.fixed,
-        "default odometer: photometric sigma^2 H^-1 alone": (
-            lambda f: calibrated(f, Factors(1.0, 0.0, 0.0))
+        "default odometer: photometric sigma^2 H^-1 alone": lambda f: calibrated(f, photometric),
+        f"default odometer: the version before ({before.label()})": (
+            lambda f: calibrated(f, before)
+        ),
+        f"default odometer: fitted without the offset ({fitted_without_offset.label()})": (
+            lambda f: calibrated(f, fitted_without_offset)
         ),
         f"default odometer: shipped without decorrelation ({correlated.label()})": (
             lambda f: calibrated(f, correlated)
@@ -353,7 +421,13 @@ def main() -> int:
             lambda f: calibrated(f, shipped_factors)
         ),
     }
-    results: dict = {"fitted": dataclasses.asdict(fitted), "drives": {}}
+    results: dict = {
+        "fitted": {
+            "scale": fitted.scale,
+            "noise": {m: dataclasses.asdict(n) for m, n in fitted.noise.items()},
+        },
+        "drives": {},
+    }
     rows = []
     slow = {name for name, _, profile, *_ in RIG_TESTS if profile == "slow_start"}
     integrated = {name for name, *_, samples in RIG_TESTS if samples > 1}
@@ -382,8 +456,9 @@ def main() -> int:
     table = format_table(header, rows)
     text = (
         f"Calibrated on {', '.join(args.calibrate)} and, creeping, "
-        f"{', '.join(args.calibrate_creep) or 'none'} ({args.calibration_frames} frames each, "
-        f"KITTI's rig); scored on {', '.join(args.test)} ({args.frames} frames each) and "
+        f"{', '.join(args.calibrate_creep) or 'none'} (KITTI's rig), and through robot rigs "
+        f"on {', '.join(args.calibrate_rigs) or 'none'} ({args.calibration_frames} frames "
+        f"each); scored on {', '.join(args.test)} ({args.frames} frames each) and "
         f"through other rigs on {', '.join(args.rig_test) or 'none'} ({args.rig_frames} "
         f"frames each); {machine}.\n\n{table}\n"
     )

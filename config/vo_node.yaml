@@ -103,16 +103,20 @@
     # sigma^2 H^-1 times covariance_scale, plus what a disparity noise of
     # covariance_disparity_stddev_px at each pixel of the stereo depth does to the motion
     # (sigma_d^2 / (fx b)^2 H^-1 S H^-1: it grows as the rig's fx x baseline shrinks and
-    # vanishes for a still camera), plus covariance_decorrelation times each axis's own
-    # variance (it caps the correlations between axes at 1 / (1 + that)); all three were
-    # fitted on KITTI's rig so that the normalised error (NEES) is about 1, and hold through
-    # other rigs (bench/covariance_consistency.py). Published on the base: the pose's in odom, the
+    # vanishes for a still camera), plus what one disparity offset of
+    # covariance_disparity_offset_px shared by every pixel does (it scales the step's
+    # length, and barely turns it), plus covariance_decorrelation times each axis's own
+    # variance (it caps the correlations between axes at 1 / (1 + that)). The last three are
+    # -1: the values fitted for the stereo matcher in use (block matching on KITTI's rig,
+    # semi-global on robot rigs), so that the normalised error (NEES) is about 1
+    # (bench/covariance_consistency.py). Published on the base: the pose's in odom, the
     # twist's in base_frame (REP-105). A frame without a kept refinement falls back to the
     # fixed deviations below, multiplied by max(1, stereo residual / stereo_residual_reference)
     # (the mean |I_left - I_right warped|, intensities in [0, 1]).
-    covariance_scale: 0.63               # [1e-6, 1e6]
-    covariance_disparity_stddev_px: 1.7  # [0, 100]
-    covariance_decorrelation: 0.03       # [0, 10]
+    covariance_scale: 0.465               # [1e-6, 1e6]
+    covariance_disparity_stddev_px: -1.0  # [-1, 100]; -1 = the matcher's
+    covariance_disparity_offset_px: -1.0  # [-1, 100]; -1 = the matcher's
+    covariance_decorrelation: -1.0        # [-1, 10]; -1 = the matcher's
     step_translation_stddev: 0.05   # [1e-6, 100] m per frame, fallback
     step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame, fallback
     stereo_residual_reference: 0.1  # [1e-6, 1]

@@ -1,5 +1,6 @@
 """``bench/covariance_consistency.py`` recovers the covariance factors the errors came from."""
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -10,6 +11,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 from covariance_consistency import Factors, Frame, calibrated, fit_factors  # noqa: E402
 
 from sganvo_ros.evaluate.consistency import motion_error, nees  # noqa: E402
+from sganvo_ros.vo.covariance import StereoNoise  # noqa: E402
 
 RNG = np.random.default_rng(5)
 THIN = np.array([0.0, 1.0, 0.0, 3.0, 0.0, 0.0]) / np.sqrt(10.0)  # vertical motion with pitch
@@ -24,31 +26,48 @@ def _ridged(scale: float, axes: np.ndarray) -> np.ndarray:
 
 
 def _frame(
-    truth_factors: Factors, photometric_sizes=(-7, -5), depth_sizes=(-7, -5)
+    truth: Factors,
+    matcher: str = "block",
+    photometric_sizes=(-7, -5),
+    depth_sizes=(-7, -5),
+    offset_sizes=(-6, -4),
 ) -> Frame:
     """Return a frame with terms of varying size, and an error drawn from them.
 
     The depth's noise moves the translation more than the rotation, as a real one does; that
-    is what tells its factor from the photometric one's. ``depth_sizes`` None: no parallax.
+    is what tells its factor from the photometric one's. The offset's term is of rank one and
+    mostly along the step (a shared disparity offset scales the step's length).
+    ``depth_sizes`` None: no parallax, and so no depth terms at all.
     """
     photometric = _ridged(10.0 ** RNG.uniform(*photometric_sizes), np.ones(6))
-    depth = (
-        np.zeros((6, 6))
-        if depth_sizes is None
-        else _ridged(10.0 ** RNG.uniform(*depth_sizes), np.array([1.0, 1.0, 1.0, 0.3, 0.3, 0.3]))
-    )
-    frame = Frame(np.eye(4), np.eye(4), (photometric, depth), np.eye(6))
-    error = RNG.multivariate_normal(np.zeros(6), calibrated(frame, truth_factors))
+    if depth_sizes is None:
+        depth = offset = np.zeros((6, 6))
+    else:
+        depth = _ridged(
+            10.0 ** RNG.uniform(*depth_sizes), np.array([1.0, 1.0, 1.0, 0.3, 0.3, 0.3])
+        )
+        along = np.array([0.1, 0.05, 1.0, 0.0, 0.02, 0.0]) + 0.02 * RNG.normal(size=6)
+        offset = 10.0 ** RNG.uniform(*offset_sizes) * np.outer(along, along)
+    terms = (photometric, depth, offset)
+    frame = Frame(np.eye(4), np.eye(4), terms, np.eye(6), matcher)
+    error = RNG.multivariate_normal(np.zeros(6), calibrated(frame, truth))
     estimate = np.eye(4)
     estimate[:3, :3] = cv2.Rodrigues(error[3:])[0]
     estimate[:3, 3] = error[:3]
-    return Frame(estimate, np.eye(4), (photometric, depth), np.eye(6))
+    return Frame(estimate, np.eye(4), terms, np.eye(6), matcher)
 
 
-def _mean_nees(frames: list[Frame], factors: Factors) -> float:
-    return float(
-        np.mean([nees(motion_error(f.estimate, f.truth), calibrated(f, factors)) for f in frames])
-    )
+def _mean_nees(frames: list[Frame], factors: Factors, part: str = "full") -> float:
+    def one(frame: Frame) -> float:
+        error = motion_error(frame.estimate, frame.truth)
+        return nees(error, calibrated(frame, factors), part)
+
+    return float(np.mean([one(f) for f in frames]))
+
+
+def _without(factors: Factors, **changes: float) -> Factors:
+    noise = {m: dataclasses.replace(n, **changes) for m, n in factors.noise.items()}
+    return Factors(factors.scale, noise)
 
 
 def test_the_fit_makes_the_covariance_consistent_and_needs_the_decorrelation_for_it():
@@ -58,29 +77,58 @@ def test_the_fit_makes_the_covariance_consistent_and_needs_the_decorrelation_for
     kappa and sigma_d take up some of the ridge that the decorrelation then covers. What the
     fit must give is a covariance the errors match, which without decorrelation they do not.
     """
-    truth = Factors(scale=3.0, disparity_stddev_px=1.5, decorrelation=0.1)
-    frames = [_frame(truth) for _ in range(400)]
-    fitted = fit_factors(frames)
+    truth = Factors(3.0, {"block": StereoNoise(1.5, 0.3, 0.1)})
+    frames = [_frame(truth) for _ in range(300)]
+    fitted = fit_factors({"block": [frames]})
+    noise = fitted.noise["block"]
     assert abs(np.log(fitted.scale / truth.scale)) < np.log(1.6), fitted
-    assert abs(fitted.disparity_stddev_px - truth.disparity_stddev_px) < 0.4, fitted
-    assert 0.01 <= fitted.decorrelation <= 0.2, fitted
+    assert abs(noise.stddev_px - 1.5) < 0.4 and abs(np.log(noise.offset_px / 0.3)) < 0.5, fitted
+    assert 0.01 <= noise.decorrelation <= 0.2, fitted
     assert 0.7 < _mean_nees(frames, fitted) < 1.4
-    assert _mean_nees(frames, Factors(fitted.scale, fitted.disparity_stddev_px, 0.0)) > 2.0
+    assert _mean_nees(frames, _without(fitted, decorrelation=0.0)) > 2.0
 
 
-def test_a_creeping_set_fixes_the_photometric_factor_that_the_drives_at_speed_leave_free():
-    """At speed the depth's term dwarfs the photometric one; creeping, there is no depth term.
+def test_the_offset_term_carries_the_length_that_independent_noise_cannot_without_the_turn():
+    """Without the offset's term, the independent noise grows to explain the step's length.
 
-    Alone, the frames at speed cannot tell kappa; with the creeping frames as a set of their
-    own, the fit finds it, and both sets come out consistent.
+    The translation is then still too sure and the rotation far too uncertain: the split
+    between the parts that the robot rigs showed before the offset's term. (The photometric
+    term is too small to matter here, as through a narrow pair at speed: two parts' medians
+    fix two noises.)
     """
-    truth = Factors(scale=3.0, disparity_stddev_px=1.5, decorrelation=0.05)
-    speed = [_frame(truth, photometric_sizes=(-10, -9)) for _ in range(300)]
+    truth = Factors(3.0, {"semi-global": StereoNoise(0.5, 0.3, 0.05)})
+    frames = [
+        _frame(truth, "semi-global", photometric_sizes=(-10, -9), offset_sizes=(-4.5, -3.5))
+        for _ in range(300)
+    ]
+    with_offset = fit_factors({"semi-global": [frames]})
+    without = fit_factors({"semi-global": [frames]}, offset=False)
+    assert without.noise["semi-global"].offset_px == 0.0
+    for part in ("translation", "rotation"):
+        assert 0.6 < _mean_nees(frames, with_offset, part) < 1.6, part
+    translation, rotation = (_mean_nees(frames, without, p) for p in ("translation", "rotation"))
+    assert translation > 2.0 and rotation < 0.7  # measured 4.4 and 0.59
+
+
+def test_each_matcher_gets_its_own_noise_and_a_creeping_set_fixes_the_shared_kappa():
+    """At speed the depth's terms dwarf the photometric one; creeping, there are none.
+
+    Block matching's sets (at speed, and creeping) and semi-global matching's come from
+    different disparity noises and one kappa: the fit finds each matcher's noise, and
+    kappa from the creeping set, and every set comes out consistent.
+    """
+    truth = Factors(
+        3.0, {"block": StereoNoise(1.5, 0.2, 0.05), "semi-global": StereoNoise(0.4, 0.1, 0.05)}
+    )
+    speed = [_frame(truth, photometric_sizes=(-10, -9)) for _ in range(200)]
     creep = [_frame(truth, depth_sizes=None) for _ in range(150)]
-    fitted = fit_factors(speed, creep)
+    rigs = [_frame(truth, "semi-global", photometric_sizes=(-10, -9)) for _ in range(200)]
+    fitted = fit_factors({"block": [speed, creep], "semi-global": [rigs]})
     assert abs(np.log(fitted.scale / truth.scale)) < np.log(1.6), fitted
-    assert abs(fitted.disparity_stddev_px - truth.disparity_stddev_px) < 0.4, fitted
-    assert 0.7 < _mean_nees(speed, fitted) < 1.4
+    for matcher, frames in (("block", speed), ("semi-global", rigs)):
+        drawn, found = truth.noise[matcher], fitted.noise[matcher]
+        assert abs(found.stddev_px - drawn.stddev_px) < 0.25 * drawn.stddev_px + 0.1, fitted
+        assert 0.7 < _mean_nees(frames, fitted) < 1.4, matcher
     assert 0.7 < _mean_nees(creep, fitted) < 1.4
-    speed_only = fit_factors(speed)
-    assert _mean_nees(creep, speed_only) > 1.4 or _mean_nees(creep, speed_only) < 0.7
+    one_noise = Factors(fitted.scale, dict.fromkeys(truth.noise, fitted.noise["block"]))
+    assert _mean_nees(rigs, one_noise) < 0.5  # block's noise makes the rigs far too cautious

@@ -8,6 +8,7 @@ from sganvo_ros.covariance_file import CovarianceFileError, read_covariances, wr
 from sganvo_ros.evaluate.consistency import CHI2_95, CovarianceConsistency, motion_error, nees
 from sganvo_ros.ros.conversion import FORWARD_OPTICAL_ROTATION
 from sganvo_ros.vo.covariance import (
+    StereoNoise,
     alignment_covariance,
     calibrated_covariance,
     compose_covariance,
@@ -78,10 +79,12 @@ def test_decorrelation_adds_each_axis_its_own_share_and_caps_the_correlations():
     """A nearly degenerate pair of axes (a ridge) keeps its variances but not its certainty."""
     ridge = np.eye(6) * 1e-4
     ridge[0, 4] = ridge[4, 0] = 0.99999e-4  # tx and ry almost the same motion
-    photometric, depth = ridge, _random_covariance(1e-6)
-    plain = calibrated_covariance(photometric, depth, 2.0, 0.5)
-    np.testing.assert_allclose(plain, 2.0 * photometric + 0.25 * depth, rtol=1e-12)
-    decorrelated = calibrated_covariance(photometric, depth, 2.0, 0.5, decorrelation=0.1)
+    photometric, depth, offset = ridge, _random_covariance(1e-6), _random_covariance(1e-5)
+    plain = calibrated_covariance(photometric, depth, offset, 2.0, StereoNoise(0.5, 0.2, 0.0))
+    expected = 2.0 * photometric + 0.25 * depth + 0.04 * offset
+    np.testing.assert_allclose(plain, expected, rtol=1e-12)
+    noise = StereoNoise(0.5, 0.2, decorrelation=0.1)
+    decorrelated = calibrated_covariance(photometric, depth, offset, 2.0, noise)
     off_diagonal = ~np.eye(6, dtype=bool)
     np.testing.assert_allclose(decorrelated[off_diagonal], plain[off_diagonal], rtol=1e-12)
     np.testing.assert_allclose(np.diag(decorrelated), 1.1 * np.diag(plain), rtol=1e-12)
@@ -92,7 +95,7 @@ def test_decorrelation_adds_each_axis_its_own_share_and_caps_the_correlations():
     thin = np.array([1, 0, 0, 0, -1, 0]) / np.sqrt(2)
     assert thin @ decorrelated @ thin > 100 * (thin @ plain @ thin)
     stacked = calibrated_covariance(
-        np.stack([photometric] * 3), np.stack([depth] * 3), 2.0, 0.5, 0.1
+        *(np.stack([term] * 3) for term in (photometric, depth, offset)), 2.0, noise
     )
     np.testing.assert_allclose(stacked, np.stack([decorrelated] * 3), rtol=1e-12)
 

@@ -263,6 +263,39 @@ def test_the_depth_sensitivity_predicts_the_spread_a_noisy_disparity_causes(pair
     assert np.all((ratios > 0.2) & (ratios < 5.0)), ratios
 
 
+def test_the_offset_sensitivity_predicts_what_one_shared_disparity_offset_does(pairs):
+    """Every disparity moved by the same delta px moves the motion by delta/(f_x b) H^-1 s.
+
+    First order, as ``S`` is: the predicted error has to point the way the refinement's does
+    and be of its size, within a factor of 2; a wrong sign of a column, power of the depth or
+    a missing ``R`` turns or scales it far more. It is mostly the step's length.
+    """
+    previous, current, depth, k, truth = pairs[1]
+    config = RefinementConfig(levels=1)
+    fx_baseline, delta = float(k[0, 0]) * 0.54, 0.1
+    clean = refine_motion(previous, current, depth, truth, k, config)
+    shifted = fx_baseline / (fx_baseline / depth + delta)
+    moved = refine_motion(
+        previous, current, torch.where(depth < 1e3, shifted, depth), clean.motion, k, config
+    )
+    error = motion_error(moved.motion.numpy(), clean.motion.numpy())
+    offset = clean.depth_offset_sensitivity.numpy()
+    predicted_variance = alignment_covariance(
+        clean.normal_matrix.numpy(),
+        0.0,
+        clean.motion.numpy(),
+        depth_sensitivity=np.outer(offset, offset),
+        disparity_variance=(delta / fx_baseline) ** 2,
+    )
+    # a rank-one covariance p p^T: p is its leading eigenvector times the root of its value
+    values, vectors = np.linalg.eigh(predicted_variance)
+    predicted = vectors[:, -1] * np.sqrt(values[-1])
+    cosine = abs(error @ predicted) / (np.linalg.norm(error) * np.linalg.norm(predicted))
+    assert cosine > 0.9, (error, predicted)
+    assert 0.5 < np.linalg.norm(error) / np.linalg.norm(predicted) < 2.0
+    assert np.abs(error[:3]).argmax() == 2  # the forward length, not a turn
+
+
 def test_a_still_camera_has_no_depth_sensitivity(pairs):
     """Without parallax a point's depth moves nothing: no depth term for a waiting robot."""
     previous, current, depth, k, truth = pairs[0]

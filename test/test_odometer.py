@@ -237,23 +237,29 @@ def test_pose_covariance_composes_the_step_covariances_along_the_chain():
 
 
 def test_a_refined_step_carries_the_alignments_covariance_scaled_as_configured():
-    """Kappa times the photometric term plus sigma_d^2 times the depth's, following the frame.
+    """Kappa times the photometric term plus sigma_d^2 and sigma_c^2 times the depth's.
 
     The decorrelation's share of each axis's variance is added on the diagonal.
     """
     config = OdometerConfig(
-        covariance_scale=30.0, covariance_disparity_stddev_px=0.7, covariance_decorrelation=0.2
+        covariance_scale=30.0,
+        covariance_disparity_stddev_px=0.7,
+        covariance_disparity_offset_px=0.3,
+        covariance_decorrelation=0.2,
     )
     scaled = _run(Odometer(tiny_model(), config), FRAMES[:5])
     aligned = [i for i, e in enumerate(scaled) if e.covariance_source == "alignment"]
     assert len(aligned) >= 3, [e.covariance_source for e in scaled]
     for i in aligned:
-        photometric, depth = scaled[i].step_covariance_terms
-        combined = 30.0 * photometric + 0.7**2 * depth
+        photometric, depth, offset = scaled[i].step_covariance_terms
+        combined = 30.0 * photometric + 0.7**2 * depth + 0.3**2 * offset
         expected = combined + 0.2 * np.diag(np.diag(combined))
         np.testing.assert_allclose(scaled[i].step_covariance, expected, rtol=1e-9)
         assert np.all(np.linalg.eigvalsh(scaled[i].step_covariance) > 0)
         assert np.trace(depth) > 0  # a moving camera: its depth's noise moves the motion
+        # one offset shared by every pixel moves the motion along one direction only
+        tolerance = 1e-9 * np.trace(offset)
+        assert tolerance > 0 and np.linalg.matrix_rank(offset, tol=tolerance) == 1
     first, second = (scaled[i].step_covariance for i in aligned[:2])
     assert not np.allclose(first, second, rtol=1e-3)  # it depends on the images
     assert all(
@@ -435,7 +441,9 @@ def test_a_diverged_refinement_is_lost(monkeypatch):
         ("lost_stereo_residual", 0.0),
         ("lost_photometric_residual", float("nan")),
         ("lost_cost_growth", 0.5),
-        ("covariance_disparity_stddev_px", -1.0),
+        ("covariance_disparity_stddev_px", -0.5),
+        ("covariance_disparity_offset_px", -2.0),
+        ("covariance_disparity_offset_px", float("nan")),
         ("covariance_decorrelation", -0.1),
         ("covariance_decorrelation", float("inf")),
     ],

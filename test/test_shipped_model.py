@@ -12,7 +12,8 @@ Its own depth, scored as ``sganvo-eval run`` scores it, must keep issue 11's Abs
 Each pair of the drive played backwards must turn the other way
 (``sganvo_ros.evaluate.reversal``): version 2.2 read its turns from the scene and failed
 that (reversal correlation -0.94), version 2.3 reads the motion. Skipped when ``../shared``
-(the real trajectories) is absent.
+(the real trajectories) is absent. The node's default odometer must keep a still camera
+still, and report a covariance that matches its error through a robot rig.
 """
 
 from pathlib import Path
@@ -25,6 +26,7 @@ from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data.camera_rig import make_rig
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
+from sganvo_ros.evaluate.consistency import CovarianceConsistency
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
 from sganvo_ros.evaluate.motion import motion_agreement
 from sganvo_ros.evaluate.reversal import reversal_agreement
@@ -140,3 +142,29 @@ def test_a_still_camera_stays_still_in_the_default_odometer(tmp_path, rig) -> No
         )
     drift = float(np.linalg.norm(estimate.t_odom_cam[:3, 3]))
     assert estimate.index == 39 and drift < 0.05, drift
+
+
+def test_the_covariance_through_a_robot_rig_matches_the_error(tmp_path) -> None:
+    """A ZED-like rig at speed, through the node's default odometer: NEES near 1.
+
+    Semi-global matching gets its own calibrated noise, and a disparity offset carries the
+    step's length. With one noise fitted on KITTI's block matching (the version before) this
+    drive scored a mean NEES of 0.31 and a rotation part of 0.10: a yaw ten times too
+    uncertain for a filter. The shipped covariance scores 1.12 and 0.83.
+    """
+    synthesize(tmp_path, "00", 50, seed=5220, profile="random", rig=make_rig("zed"))
+    odometer = Odometer.from_checkpoint(shipped_checkpoint())
+    consistency = CovarianceConsistency.empty()
+    previous = None
+    for frame in KittiSequence(tmp_path, "00").frames():
+        estimate = odometer.step(
+            frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+        )
+        if previous is not None and estimate.covariance_source == "alignment":
+            truth = np.linalg.inv(previous) @ frame.gt_pose
+            consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
+        previous = frame.gt_pose
+    result = consistency.to_dict()
+    assert result["frames"] >= 45, result["frames"]
+    assert 0.5 < result["full"]["mean_nees"] < 2.5, result
+    assert result["rotation"]["mean_nees"] > 0.3, result

@@ -212,24 +212,35 @@ class NodeSettings:
         **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait", live=True),
     )
     covariance_scale: float = field(
-        default=0.63,
+        default=0.465,
         **_doc(
             "factor on sigma^2 H^-1, the refinement's step covariance", (1e-6, 1e6), live=True
         ),
     )
     covariance_disparity_stddev_px: float = field(
-        default=1.7,
+        default=-1.0,
         **_doc(
-            "stereo disparity noise, px, propagated into the step covariance",
-            (0.0, 100.0),
+            "stereo disparity noise, px, propagated into the step covariance; -1 = the "
+            "matcher's calibrated value",
+            (-1.0, 100.0),
+            live=True,
+        ),
+    )
+    covariance_disparity_offset_px: float = field(
+        default=-1.0,
+        **_doc(
+            "stereo disparity offset shared by all pixels, px, propagated into the step "
+            "covariance; -1 = the matcher's calibrated value",
+            (-1.0, 100.0),
             live=True,
         ),
     )
     covariance_decorrelation: float = field(
-        default=0.03,
+        default=-1.0,
         **_doc(
-            "share of each axis's variance added independently to the step covariance",
-            (0.0, 10.0),
+            "share of each axis's variance added independently to the step covariance; "
+            "-1 = the matcher's calibrated value",
+            (-1.0, 10.0),
             live=True,
         ),
     )
@@ -404,6 +415,7 @@ class NodeSettings:
             input_fit=self.input_fit,
             covariance_scale=self.covariance_scale,
             covariance_disparity_stddev_px=self.covariance_disparity_stddev_px,
+            covariance_disparity_offset_px=self.covariance_disparity_offset_px,
             covariance_decorrelation=self.covariance_decorrelation,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,

@@ -10,15 +10,21 @@ farther the points and the smaller the rig's ``f_x b`` (``dZ = Z^2 dd / (f_x b)`
 where there is parallax (a still camera's depth moves nothing). So a second term propagates
 a disparity noise of ``sigma_d`` px at each pixel through the same alignment,
 ``sigma_d^2 / (f_x b)^2 H^-1 S H^-1`` (:attr:`RefinementResult.depth_sensitivity` gives
-``S``). Neither source is independent from pixel to pixel (neighbouring pixels share the
-interpolation and the matcher's block), so both are scaled by factors calibrated on
-training drives of KITTI's rig (``OdometerConfig.covariance_scale`` and
-``covariance_disparity_stddev_px``; ``bench/covariance_consistency.py`` measures them on
-held-out drives and through other rigs). Both terms also trust some combinations of axes
-far more than the errors bear out, so a third factor, ``covariance_decorrelation``, adds a
-small independent share to each axis. Before this, the depth's part was a relative
-length uncertainty along the step fitted on KITTI's rig alone, which a ZED-like rig with a
-quarter of its ``f_x b`` exceeded eight-fold.
+``S``). A matcher's errors are not all independent, though: one offset ``sigma_c`` shared by
+every pixel of a frame (a sub-pixel bias, or a rig's rectification) scales the whole depth,
+and with it the step's length, while it barely turns the camera. Independent noise alone
+had to be made large enough to explain the length, and then made the rotation ten times
+too uncertain through narrow pairs; the offset's term, ``sigma_c^2 / (f_x b)^2 H^-1 s s^T
+H^-1`` (:attr:`RefinementResult.depth_offset_sensitivity` gives ``s``), carries the length.
+Neither source is independent from pixel to pixel (neighbouring pixels share the
+interpolation and the matcher's block), so every term is scaled by factors calibrated on
+training drives (``OdometerConfig.covariance_scale`` and, per stereo matcher,
+:data:`CALIBRATED_STEREO_NOISE`; ``bench/covariance_consistency.py`` fits them and measures
+them on held-out drives). The terms also trust some combinations of axes far more than the
+errors bear out, so a last factor, the decorrelation, adds a small independent share to
+each axis. Before this, the depth's part was a relative length uncertainty along the step
+fitted on KITTI's rig alone, which a ZED-like rig with a quarter of its ``f_x b`` exceeded
+eight-fold.
 
 Convention everywhere here: the 6x6 covariance of a transform ``T = (R, t)`` is that of its
 error ``[dt, dphi]``, with the true ``t`` equal to ``t + dt`` and the true ``R`` equal to
@@ -29,7 +35,33 @@ the previous camera's optical axes), rotation as an axis-angle vector: the order
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+
+@dataclass(frozen=True)
+class StereoNoise:
+    """How one stereo matcher's disparity errors enter a step's covariance.
+
+    ``stddev_px``: independent at each pixel (an effective value, since neighbours share the
+    matcher's block); ``offset_px``: one offset shared by every pixel of a frame;
+    ``decorrelation``: the share of each axis's own variance added independently, which caps
+    every correlation at ``1 / (1 + decorrelation)``. Pixels of the aligned view.
+    """
+
+    stddev_px: float
+    offset_px: float
+    decorrelation: float
+
+
+# Fitted by bench/covariance_consistency.py, each on drives its matcher runs on: block
+# matching on KITTI's rig (three drives at speed and two creeping), semi-global matching on
+# six through robot rigs (two each through a ZED-, a RealSense-D435- and an OAK-D-like camera).
+CALIBRATED_STEREO_NOISE: dict[str, StereoNoise] = {
+    "block": StereoNoise(stddev_px=1.36, offset_px=0.37, decorrelation=0.04),
+    "semi-global": StereoNoise(stddev_px=0.475, offset_px=0.1, decorrelation=0.125),
+}
 
 
 def skew(vector: np.ndarray) -> np.ndarray:
@@ -74,22 +106,22 @@ def alignment_covariance(
 def calibrated_covariance(
     photometric: np.ndarray,
     depth: np.ndarray,
+    depth_offset: np.ndarray,
     scale: float,
-    disparity_stddev_px: float,
-    decorrelation: float = 0.0,
+    noise: StereoNoise,
 ) -> np.ndarray:
-    """Return the step covariance from its two unit-factor terms under calibrated factors.
+    """Return the step covariance from its three unit-factor terms under calibrated factors.
 
-    ``photometric`` is :func:`alignment_covariance` with ``scale`` 1, ``depth`` its depth
-    term alone at 1 px (one ``[6, 6]`` pair, or stacks of them); the odometer and the
-    calibration (``bench/covariance_consistency.py``) both combine them here.
-    ``decorrelation`` adds that fraction of each axis's own variance as independent noise:
-    both terms come from one alignment and make some combinations of axes (the pitch with
-    the vertical motion, the yaw with the sideways one) look far surer than they are, and this
-    caps every correlation at ``1 / (1 + decorrelation)``.
+    ``photometric`` is :func:`alignment_covariance` with ``scale`` 1, ``depth`` its term of
+    independent disparity noise alone at 1 px and ``depth_offset`` that of one shared
+    disparity offset of 1 px (``[6, 6]`` each, or stacks of them); the odometer and the
+    calibration (``bench/covariance_consistency.py``) both combine them here. The
+    decorrelation is there because all terms come from one alignment, which makes some
+    combinations of axes (the pitch with the vertical motion, the yaw with the sideways one)
+    look far surer than they are.
     """
-    combined = scale * photometric + disparity_stddev_px**2 * depth
-    return combined + decorrelation * (combined * np.eye(6))
+    combined = scale * photometric + noise.stddev_px**2 * depth + noise.offset_px**2 * depth_offset
+    return combined + noise.decorrelation * (combined * np.eye(6))
 
 
 def compose_covariance(

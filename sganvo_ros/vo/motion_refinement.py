@@ -177,6 +177,9 @@ class RefinementResult:
     # (``Z = f_x b / d``), which is how the covariance learns what the stereo depth's noise
     # does to the motion. It vanishes without parallax: a still camera's depth moves nothing.
     depth_sensitivity: torch.Tensor | None = None
+    # And ``s = sum_i w_i g_i Z_i^2 J_i`` [6]: one disparity offset of ``sigma_c`` px shared by
+    # every pixel moves the perturbation by ``sigma_c^2 / (f_x b)^2 H^-1 s s^T H^-1``.
+    depth_offset_sensitivity: torch.Tensor | None = None
 
 
 @dataclass(frozen=True)
@@ -282,6 +285,11 @@ class _Step:
         depth_jacobian = _depth_jacobian(self.jacobian, self.rotation, self.points)
         scaled = self.jacobian * (self.weight * depth_jacobian)[:, None]
         return scaled.T @ scaled
+
+    def depth_offset_sensitivity(self) -> torch.Tensor:
+        """``sum_i w_i g_i Z_i^2 J_i`` (:attr:`RefinementResult.depth_offset_sensitivity`)."""
+        depth_jacobian = _depth_jacobian(self.jacobian, self.rotation, self.points)
+        return (self.jacobian * (self.weight * depth_jacobian)[:, None]).sum(dim=0)
 
 
 def _depth_jacobian(
@@ -483,6 +491,7 @@ def refine_motion(
     noise_area = blurred_noise_area(config.blur_px)
     variance = None if last is None else last.residual_variance * noise_area
     sensitivity = None if last is None else last.depth_sensitivity()
+    offset = None if last is None else last.depth_offset_sensitivity()
     if config.try_still:
         still = torch.eye(4, dtype=estimate.dtype) if still is None else still.to(estimate)
         still_cost, still_residual = cost(still)
@@ -491,9 +500,9 @@ def refine_motion(
     if end_cost < start_cost:
         return RefinementResult(
             estimate, True, start_cost, end_cost, end_residual, normal_matrix, variance,
-            sensitivity,
+            sensitivity, offset,
         )  # fmt: skip
     return RefinementResult(
         t_prev_cur, False, start_cost, end_cost, start_residual, normal_matrix, variance,
-        sensitivity,
+        sensitivity, offset,
     )  # fmt: skip

@@ -56,6 +56,8 @@ from sganvo_ros.model import SGANVO
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 from sganvo_ros.vo.alignment_view import AlignmentView, alignment_fit, shrink_disparity
 from sganvo_ros.vo.covariance import (
+    CALIBRATED_STEREO_NOISE,
+    StereoNoise,
     alignment_covariance,
     calibrated_covariance,
     compose_covariance,
@@ -80,6 +82,13 @@ from sganvo_ros.vo.stereo_depth import (
 LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
 MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
 AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
+AUTO = -1.0  # a covariance factor left to the matcher's calibration
+# StereoNoise's fields, by the OdometerConfig fields that set them
+STEREO_NOISE_FIELDS = {
+    "stddev_px": "covariance_disparity_stddev_px",
+    "offset_px": "covariance_disparity_offset_px",
+    "decorrelation": "covariance_decorrelation",
+}
 
 
 class OdometerInputError(ValueError):
@@ -104,10 +113,13 @@ class OdometerConfig:
 
     Covariances (:mod:`sganvo_ros.vo.covariance`): a refined step's comes from the
     alignment, ``covariance_scale`` times ``sigma^2 H^-1`` plus what a disparity noise of
-    ``covariance_disparity_stddev_px`` at each pixel of the stereo depth does to the motion,
+    ``covariance_disparity_stddev_px`` at each pixel of the stereo depth and one disparity
+    offset of ``covariance_disparity_offset_px`` shared by all of them do to the motion,
     plus ``covariance_decorrelation`` times each axis's own variance (which caps the
     correlations between axes), all calibrated so that the normalised error is about 1
-    (``bench/covariance_consistency.py``). A step the refinement
+    (``bench/covariance_consistency.py``). The last three are -1 by default: the values
+    calibrated for the matcher in use (:data:`~sganvo_ros.vo.covariance.CALIBRATED_STEREO_NOISE`,
+    :meth:`stereo_noise`). A step the refinement
     did not run on or did not keep falls back to a diagonal one: standard deviations
     ``step_translation_stddev`` (m) and ``step_rotation_stddev`` (rad), both multiplied by
     ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given. A
@@ -181,9 +193,10 @@ class OdometerConfig:
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
-    covariance_scale: float = 0.63  # all three fitted by bench/covariance_consistency.py
-    covariance_disparity_stddev_px: float = 1.7  # px of the aligned view, an effective noise
-    covariance_decorrelation: float = 0.03
+    covariance_scale: float = 0.465  # fitted by bench/covariance_consistency.py
+    covariance_disparity_stddev_px: float = AUTO  # px of the aligned view, an effective noise
+    covariance_disparity_offset_px: float = AUTO  # px of the aligned view
+    covariance_decorrelation: float = AUTO
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
@@ -228,10 +241,10 @@ class OdometerConfig:
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
-        for name in ("covariance_disparity_stddev_px", "covariance_decorrelation"):
+        for name in STEREO_NOISE_FIELDS.values():
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a number >= 0, got {value}")
+            if not (value == AUTO or (math.isfinite(value) and value >= 0)):
+                raise ValueError(f"{name} must be -1 (auto) or a number >= 0, got {value}")
         for name in ("lost_stereo_residual", "lost_photometric_residual"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0 (inf = off), got {getattr(self, name)}")
@@ -265,6 +278,24 @@ class OdometerConfig:
             matcher=matcher, subpixel_iterations=self.stereo_subpixel_iterations
         )
 
+    def stereo_noise(self, fx_baseline_px: float) -> StereoNoise:
+        """Return the covariance's disparity noise for a rig of this ``fx * baseline``."""
+        return self.matcher_noise(self.stereo(fx_baseline_px).matcher)
+
+    def matcher_noise(self, matcher: str) -> StereoNoise:
+        """Return the covariance's disparity noise under ``matcher`` (block or semi-global).
+
+        Each field left at -1 takes the value calibrated for that matcher: the matchers'
+        errors differ in size and in kind.
+        """
+        calibrated = CALIBRATED_STEREO_NOISE[matcher]
+        chosen = {
+            field_name: getattr(self, name)
+            for field_name, name in STEREO_NOISE_FIELDS.items()
+            if getattr(self, name) != AUTO
+        }
+        return replace(calibrated, **chosen)
+
     def to_dict(self) -> dict[str, Any]:
         return to_plain_dict(self)
 
@@ -291,10 +322,11 @@ class OdometryEstimate:
     stereo_measured: float | None  # fraction of pixels stereo matching measured; None = off
     step_covariance: np.ndarray  # [6, 6] of t_prev_cur, previous camera axes
     covariance_source: str  # of step_covariance: first, alignment, fixed (fallback) or lost
-    # An alignment's step_covariance as its two terms, the photometric one at
-    # covariance_scale 1 and the depth's at covariance_disparity_stddev_px 1, with no
-    # decorrelation: a calibration refits all three factors from one run. None otherwise.
-    step_covariance_terms: tuple[np.ndarray, np.ndarray] | None
+    # An alignment's step_covariance as its three terms, the photometric one at
+    # covariance_scale 1 and the depth's at a disparity noise and at a disparity offset of
+    # 1 px, with no decorrelation: a calibration refits every factor from one run. None
+    # otherwise.
+    step_covariance_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None
     pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
     hidden_reset: bool  # the reset policy zeroed the recurrent state before this frame
     # The network alone, the paper's method: its own motion, chained, before the refinement.
@@ -468,7 +500,12 @@ class Odometer:
         else:
             key_cur = None if t_key_cur is None else _rigid_float64(t_key_cur)
             step_covariance, key_covariance, covariance_terms = self._step_covariance(
-                t_prev_cur, refinement, residual, key_cur, fx_baseline
+                t_prev_cur,
+                refinement,
+                residual,
+                key_cur,
+                fx_baseline,
+                self.config.stereo_noise(float(k_net[0, 0]) * base),
             )
             covariance_source = "fixed" if covariance_terms is None else "alignment"
             if key_covariance is None:
@@ -711,7 +748,8 @@ class Odometer:
         residual: float | None,
         t_key_cur: np.ndarray | None,
         fx_baseline: float,
-    ) -> tuple[np.ndarray, np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
+        noise: StereoNoise,
+    ) -> tuple[np.ndarray, np.ndarray | None, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
         """Return the step's covariance, that of ``T_key_cur`` (or None), and the step's terms.
 
         The alignment's of a kept refinement (of ``T_key_cur`` when the keyframe carried
@@ -723,25 +761,31 @@ class Odometer:
         aligned = t_prev_cur if t_key_cur is None else t_key_cur
         normal_matrix = refinement.normal_matrix.cpu().numpy()
         photometric = alignment_covariance(normal_matrix, refinement.residual_variance, aligned)
-        depth = alignment_covariance(
-            normal_matrix,
-            0.0,
-            aligned,
-            depth_sensitivity=refinement.depth_sensitivity.cpu().numpy(),
-            disparity_variance=1.0 / fx_baseline**2,
+        offset = refinement.depth_offset_sensitivity.cpu().numpy()
+        terms = tuple(
+            alignment_covariance(
+                normal_matrix,
+                0.0,
+                aligned,
+                depth_sensitivity=sensitivity,
+                disparity_variance=1.0 / fx_baseline**2,
+            )
+            for sensitivity in (
+                refinement.depth_sensitivity.cpu().numpy(),
+                np.outer(offset, offset),
+            )
         )
+        key = (photometric, *terms)
         if t_key_cur is not None:
             t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
-            key = (photometric, depth)
-            photometric, depth = (step_from_keyframe(c, t_key_prev) for c in key)
-        factors = (
-            cfg.covariance_scale,
-            cfg.covariance_disparity_stddev_px,
-            cfg.covariance_decorrelation,
+            terms = tuple(step_from_keyframe(c, t_key_prev) for c in key)
+        else:
+            terms = key
+        step = calibrated_covariance(*terms, cfg.covariance_scale, noise)
+        key_covariance = (
+            None if t_key_cur is None else calibrated_covariance(*key, cfg.covariance_scale, noise)
         )
-        step = calibrated_covariance(photometric, depth, *factors)
-        key_covariance = None if t_key_cur is None else calibrated_covariance(*key, *factors)
-        return step, key_covariance, (photometric, depth)
+        return step, key_covariance, terms
 
     def _check_inputs(self, left, right, intrinsics, stamp_ns, baseline) -> None:
         for name, image in (("left", left), ("right", right)):
