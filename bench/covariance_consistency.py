@@ -84,7 +84,8 @@ DISPARITY_OFFSETS = np.concatenate([[0.0], np.logspace(-3.0, 0.0, 16)])  # px
 DECORRELATIONS = np.linspace(0.0, 0.5, 101)
 FINER_ROUNDS = 2
 # The covariance of the version before: one disparity noise for every matcher, no offset.
-BEFORE = StereoNoise(stddev_px=1.7, offset_px=0.0, decorrelation=0.03)
+BEFORE_SCALE = 0.63
+BEFORE_NOISE = StereoNoise(stddev_px=1.7, offset_px=0.0, decorrelation=0.03)
 # (name, sganvo-synth --rig, --profile, seed, --pixel-samples): KITTI's rig creeping, for the
 # calibration of block matching
 CREEP_CALIBRATIONS = (
@@ -402,7 +403,7 @@ def main() -> int:
         {m: dataclasses.replace(n, decorrelation=0.0) for m, n in shipped_factors.noise.items()},
     )
     photometric = Factors(1.0, {m: StereoNoise(0.0, 0.0, 0.0) for m in MATCHERS})
-    before = Factors(0.63, dict.fromkeys(MATCHERS, BEFORE))
+    before = Factors(BEFORE_SCALE, dict.fromkeys(MATCHERS, BEFORE_NOISE))
     covariances = {
         "the network alone: fixed fallback": None,
         "default odometer: fixed fallback": lambda f: f.fixed,

@@ -762,7 +762,7 @@ class Odometer:
         normal_matrix = refinement.normal_matrix.cpu().numpy()
         photometric = alignment_covariance(normal_matrix, refinement.residual_variance, aligned)
         offset = refinement.depth_offset_sensitivity.cpu().numpy()
-        terms = tuple(
+        depth_terms = (
             alignment_covariance(
                 normal_matrix,
                 0.0,
@@ -775,17 +775,17 @@ class Odometer:
                 np.outer(offset, offset),
             )
         )
-        key = (photometric, *terms)
-        if t_key_cur is not None:
-            t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
-            terms = tuple(step_from_keyframe(c, t_key_prev) for c in key)
-        else:
-            terms = key
-        step = calibrated_covariance(*terms, cfg.covariance_scale, noise)
-        key_covariance = (
-            None if t_key_cur is None else calibrated_covariance(*key, cfg.covariance_scale, noise)
+        aligned_terms = (photometric, *depth_terms)  # of what was aligned: step or T_key_cur
+        if t_key_cur is None:
+            step = calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise)
+            return step, None, aligned_terms
+        t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
+        step_terms = tuple(step_from_keyframe(c, t_key_prev) for c in aligned_terms)
+        return (
+            calibrated_covariance(*step_terms, cfg.covariance_scale, noise),
+            calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise),
+            step_terms,
         )
-        return step, key_covariance, terms
 
     def _check_inputs(self, left, right, intrinsics, stamp_ns, baseline) -> None:
         for name, image in (("left", left), ("right", right)):
