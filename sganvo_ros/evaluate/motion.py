@@ -22,10 +22,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
 from sganvo_ros.evaluate.trajectory import MatchedTrajectory
+
+T = TypeVar("T")
 
 _FLAT = 1e-9  # a spread below this is no spread
 
@@ -33,6 +36,12 @@ _FLAT = 1e-9  # a spread below this is no spread
 def frame_yaw_deg(transforms: np.ndarray) -> np.ndarray:
     """Turn of each ``[..., 4, 4]`` motion about the camera's y axis (KITTI: down), degrees."""
     return np.degrees(np.arctan2(transforms[..., 0, 2], transforms[..., 2, 2]))
+
+
+def join_fields(cls: type[T], parts: list[T]) -> T:
+    """Return a ``cls`` whose every array field joins those of ``parts``, in order."""
+    names = [field.name for field in dataclasses.fields(cls)]
+    return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in names))
 
 
 @dataclass
@@ -47,8 +56,7 @@ class MotionAgreement:
     @classmethod
     def pool(cls, parts: list[MotionAgreement]) -> MotionAgreement:
         """Join drives frame by frame, so every frame counts once."""
-        names = [field.name for field in dataclasses.fields(cls)]
-        return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in names))
+        return join_fields(cls, parts)
 
     @property
     def frames(self) -> int:

@@ -28,14 +28,13 @@ shortcut").
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from sganvo_ros.evaluate.motion import frame_yaw_deg
+from sganvo_ros.evaluate.motion import frame_yaw_deg, join_fields
 
 if TYPE_CHECKING:  # torch, needed only by the caller's odometer
     from sganvo_ros.vo.odometer import Odometer
@@ -63,8 +62,7 @@ class ReversalAgreement:
     @classmethod
     def pool(cls, parts: list[ReversalAgreement]) -> ReversalAgreement:
         """Join drives pair by pair, so every pair counts once."""
-        names = [field.name for field in dataclasses.fields(cls)]
-        return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in names))
+        return join_fields(cls, parts)
 
     def to_dict(self) -> dict[str, float | int | None]:
         f, b, gt = self.forward_yaw_deg, self.backward_yaw_deg, self.gt_yaw_deg

@@ -280,16 +280,15 @@ class _Step:
     rotation: torch.Tensor  # [3, 3] of the motion the step linearised at
     points: torch.Tensor  # [3, N] the level's back-projected pixels
 
-    def depth_sensitivity(self) -> torch.Tensor:
-        """``sum_i (w_i g_i Z_i^2)^2 J_i J_i^T`` (:attr:`RefinementResult.depth_sensitivity`)."""
+    def depth_sensitivities(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``S`` and ``s`` of :class:`RefinementResult`, from one pass over the pixels.
+
+        ``S = sum_i (w_i g_i Z_i^2)^2 J_i J_i^T`` (independent noise), ``s = sum_i w_i g_i
+        Z_i^2 J_i`` (one shared offset).
+        """
         depth_jacobian = _depth_jacobian(self.jacobian, self.rotation, self.points)
         scaled = self.jacobian * (self.weight * depth_jacobian)[:, None]
-        return scaled.T @ scaled
-
-    def depth_offset_sensitivity(self) -> torch.Tensor:
-        """``sum_i w_i g_i Z_i^2 J_i`` (:attr:`RefinementResult.depth_offset_sensitivity`)."""
-        depth_jacobian = _depth_jacobian(self.jacobian, self.rotation, self.points)
-        return (self.jacobian * (self.weight * depth_jacobian)[:, None]).sum(dim=0)
+        return scaled.T @ scaled, scaled.sum(dim=0)
 
 
 def _depth_jacobian(
@@ -490,8 +489,7 @@ def refine_motion(
     normal_matrix = None if last is None else last.normal_matrix
     noise_area = blurred_noise_area(config.blur_px)
     variance = None if last is None else last.residual_variance * noise_area
-    sensitivity = None if last is None else last.depth_sensitivity()
-    offset = None if last is None else last.depth_offset_sensitivity()
+    sensitivity, offset = (None, None) if last is None else last.depth_sensitivities()
     if config.try_still:
         still = torch.eye(4, dtype=estimate.dtype) if still is None else still.to(estimate)
         still_cost, still_residual = cost(still)
