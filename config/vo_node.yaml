@@ -73,6 +73,12 @@
                               # where it explains the images better than the network's
     refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under
                               # the network's fill between them
+    alignment_directions: auto # [live] forward, both or auto. both: align the previous frame
+                              # to the current one too, under the previous frame's depth, and
+                              # take the mean of the two motions (half the depth noise's share
+                              # of the error, for a second alignment's time); auto: both on a
+                              # narrow pair (fx * baseline < 60 px m at the network size, as
+                              # stereo_matcher auto decides), forward on a wide one
     keyframe_max_flow_px: 2.0 # [live, >= 0] align each frame against a keyframe, not the frame
                               # before it, until the mean optical flow from the keyframe passes
                               # this many pixels (at the network's 416 width): a robot that
@@ -113,7 +119,7 @@
     # twist's in base_frame (REP-105). A frame without a kept refinement falls back to the
     # fixed deviations below, multiplied by max(1, stereo residual / stereo_residual_reference)
     # (the mean |I_left - I_right warped|, intensities in [0, 1]).
-    covariance_scale: 0.465               # [1e-6, 1e6]
+    covariance_scale: 0.512               # [1e-6, 1e6]
     covariance_disparity_stddev_px: -1.0  # [-1, 100]; -1 = the matcher's
     covariance_disparity_offset_px: -1.0  # [-1, 100]; -1 = the matcher's
     covariance_decorrelation: -1.0        # [-1, 10]; -1 = the matcher's

@@ -11,6 +11,7 @@ from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 K = torch.tensor([[100.0, 0.0, 40.0], [0.0, 100.0, 16.0], [0.0, 0.0, 1.0]])
 FRAMES = texture_frames(8)
+FORWARD = {"alignment_directions": "forward"}  # one alignment a frame: the calls line up
 
 
 def _motion(x=0.0, y=0.0, z=0.0, rx=0.0, ry=0.0, rz=0.0) -> torch.Tensor:
@@ -104,7 +105,7 @@ def test_against_an_older_keyframe_the_starts_are_composed_with_the_last_frames_
     monkeypatch,
 ):
     calls = _recording(monkeypatch)
-    odometer = Odometer(tiny_model(), OdometerConfig(keyframe_max_flow_px=1e6))
+    odometer = Odometer(tiny_model(), OdometerConfig(keyframe_max_flow_px=1e6, **FORWARD))
     estimates = _step_all(odometer, FRAMES[:5])
     older = [i for i, call in enumerate(calls) if call["older"]]
     assert older, "no frame was aligned against an older keyframe"
@@ -120,7 +121,7 @@ def test_against_an_older_keyframe_the_starts_are_composed_with_the_last_frames_
 
 def test_off_aligns_every_frame_against_the_previous_one(monkeypatch):
     calls = _recording(monkeypatch)
-    _step_all(Odometer(tiny_model(), OdometerConfig(keyframe_max_flow_px=0.0)), FRAMES)
+    _step_all(Odometer(tiny_model(), OdometerConfig(keyframe_max_flow_px=0.0, **FORWARD)), FRAMES)
     assert len(calls) == len(FRAMES) - 1
     assert not any(call["older"] for call in calls)
 
@@ -148,7 +149,7 @@ def test_a_slow_camera_is_aligned_on_blurred_images_and_a_fast_one_is_not(monkey
     """``slow_blur_px`` follows the keyframe: while it carries the frames, the motion is slow."""
     calls = _recording(monkeypatch)
     still = [FRAMES[0]] * 5
-    _step_all(Odometer(tiny_model(), OdometerConfig(slow_blur_px=1.5)), still)
+    _step_all(Odometer(tiny_model(), OdometerConfig(slow_blur_px=1.5, **FORWARD)), still)
     assert [c["blur_px"] for c in calls] == [0.0, 1.5, 1.5, 1.5]  # slow once a frame was carried
     calls.clear()
     _step_all(Odometer(tiny_model(), OdometerConfig(keyframe_max_flow_px=0.0)), still)

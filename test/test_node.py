@@ -498,6 +498,7 @@ def test_bad_parameters_are_one_error_line(checkpoint, capfd, parameter, words):
         ("fallback_baseline", 1e-300),
         ("fallback_baseline", math.inf),
         ("base_to_camera_translation", [0.0, math.nan, 0.0]),
+        ("alignment_directions", "backwards"),
     ],
 )
 def test_invalid_settings_name_the_parameter(name, value):

@@ -80,6 +80,11 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
         ),
         ("try_last_motion", False, lambda node: not node.odometer.config.try_last_motion),
         ("refine_on_measured", False, lambda node: not node.odometer.config.refine_on_measured),
+        (
+            "alignment_directions",
+            "forward",
+            lambda node: node.odometer.config.alignment_directions == "forward",
+        ),
         ("stereo_matcher", "block", lambda node: node.odometer.config.stereo_matcher == "block"),
         (
             "stereo_subpixel_iterations",
@@ -120,6 +125,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "stereo_subpixel_iterations",
         "try_last_motion",
         "refine_on_measured",
+        "alignment_directions",
         "keyframe_max_flow_px",
         "refine_depth_noise_px",
         "slow_blur_px",

@@ -239,9 +239,11 @@ def test_pose_covariance_composes_the_step_covariances_along_the_chain():
 def test_a_refined_step_carries_the_alignments_covariance_scaled_as_configured():
     """Kappa times the photometric term plus sigma_d^2 and sigma_c^2 times the depth's.
 
-    The decorrelation's share of each axis's variance is added on the diagonal.
+    The decorrelation's share of each axis's variance is added on the diagonal. Aligned
+    forward only: both ways, the terms are two alignments' (``test_two_way.py``).
     """
     config = OdometerConfig(
+        alignment_directions="forward",
         covariance_scale=30.0,
         covariance_disparity_stddev_px=0.7,
         covariance_disparity_offset_px=0.3,
@@ -460,7 +462,7 @@ def _recording_refinement(monkeypatch):
     refine = odometer_module.refine_motion
     calls = []
 
-    def recording(previous, current, depth, start, k, config, guesses, still=None, **kwargs):
+    def recording(previous, current, depth, start, k, config, guesses=(), still=None, **kwargs):
         calls.append(
             {"depth": depth.clone(), "start": start, "guesses": list(guesses), "still": still,
              "config": config}
@@ -474,7 +476,7 @@ def _recording_refinement(monkeypatch):
 def test_the_refinement_also_starts_from_the_last_motion(monkeypatch):
     """Against the previous frame (against a keyframe, test_keyframe.py)."""
     calls = _recording_refinement(monkeypatch)
-    frame_to_frame = OdometerConfig(keyframe_max_flow_px=0.0)
+    frame_to_frame = OdometerConfig(keyframe_max_flow_px=0.0, alignment_directions="forward")
     estimates = _run(Odometer(tiny_model(), frame_to_frame), FRAMES[:4])
     _assert_starts_without_a_last_motion(calls[0])  # the second frame: no motion before it
     for call, before in zip(calls[1:], estimates[1:], strict=False):
@@ -497,7 +499,8 @@ def _assert_starts_without_a_last_motion(call: dict) -> None:
 
 def test_the_refinement_aligns_under_the_measured_pixels_alone(monkeypatch):
     calls = _recording_refinement(monkeypatch)
-    estimates = _run(Odometer(tiny_model()), FRAMES[:3])
+    forward = OdometerConfig(alignment_directions="forward")  # one alignment a frame
+    estimates = _run(Odometer(tiny_model(), forward), FRAMES[:3])
     for call, estimate in zip(calls, estimates[1:], strict=True):
         depth = call["depth"][0, 0].numpy()
         left_out = ~np.isfinite(depth)
@@ -545,7 +548,7 @@ def test_auto_depth_noise_weights_a_narrow_pair_and_leaves_a_wide_one_alone(monk
         OdometerConfig(refine_depth_noise_px=-0.5)
     calls = _recording_refinement(monkeypatch)
     for baseline in (4.0, 0.1):  # fx * b far above and far below 60 px m at the network size
-        odometer = Odometer(tiny_model())
+        odometer = Odometer(tiny_model(), OdometerConfig(alignment_directions="forward"))
         for i, (left, right) in enumerate(FRAMES[:2]):
             odometer.step(left, right, INTRINSICS, START_NS + i * PERIOD_NS, baseline)
     assert [call["config"].depth_noise_px for call in calls] == [0.0, 0.05]

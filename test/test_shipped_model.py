@@ -144,27 +144,62 @@ def test_a_still_camera_stays_still_in_the_default_odometer(tmp_path, rig) -> No
     assert estimate.index == 39 and drift < 0.05, drift
 
 
-def test_the_covariance_through_a_robot_rig_matches_the_error(tmp_path) -> None:
+@pytest.fixture(scope="module")
+def zed_drive(tmp_path_factory) -> KittiSequence:
+    """50 frames through a ZED-like rig at speed (a narrow pair: semi-global matching)."""
+    root = tmp_path_factory.mktemp("zed")
+    synthesize(root, "00", 50, seed=5220, profile="random", rig=make_rig("zed"))
+    return KittiSequence(root, "00")
+
+
+def _steps(odometer: Odometer, drive: KittiSequence) -> list[tuple[object, np.ndarray]]:
+    """Each tracked frame's estimate with its true step."""
+    steps, previous = [], None
+    for frame in drive.frames():
+        estimate = odometer.step(
+            frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+        )
+        if previous is not None:
+            steps.append((estimate, np.linalg.inv(previous) @ frame.gt_pose))
+        previous = frame.gt_pose
+    return steps
+
+
+def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None:
     """A ZED-like rig at speed, through the node's default odometer: NEES near 1.
 
     Semi-global matching gets its own calibrated noise, and a disparity offset carries the
     step's length. With one noise fitted on KITTI's block matching (the version before) this
     drive scored a mean NEES of 0.31 and a rotation part of 0.10: a yaw ten times too
-    uncertain for a filter. The shipped covariance scores 1.12 and 0.83.
+    uncertain for a filter. The shipped covariance scores 1.10 and 0.75 (aligned both ways,
+    as the default does through a narrow pair).
     """
-    synthesize(tmp_path, "00", 50, seed=5220, profile="random", rig=make_rig("zed"))
-    odometer = Odometer.from_checkpoint(shipped_checkpoint())
     consistency = CovarianceConsistency.empty()
-    previous = None
-    for frame in KittiSequence(tmp_path, "00").frames():
-        estimate = odometer.step(
-            frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
-        )
-        if previous is not None and estimate.covariance_source == "alignment":
-            truth = np.linalg.inv(previous) @ frame.gt_pose
+    for estimate, truth in _steps(Odometer.from_checkpoint(shipped_checkpoint()), zed_drive):
+        if estimate.covariance_source == "alignment":
             consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
-        previous = frame.gt_pose
     result = consistency.to_dict()
     assert result["frames"] >= 45, result["frames"]
     assert 0.5 < result["full"]["mean_nees"] < 2.5, result
     assert result["rotation"]["mean_nees"] > 0.3, result
+
+
+def test_aligning_both_ways_lowers_the_step_error_through_a_narrow_pair(zed_drive) -> None:
+    """The default aligns both ways on a narrow pair: each step under two frames' depths.
+
+    Their noises are independent, so the mean of the two alignments errs less than the
+    forward one alone (on this drive 8.0 against 10.8 mm a step).
+    """
+
+    def mean_error(config: OdometerConfig) -> float:
+        odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=config)
+        errors = [
+            np.linalg.norm(estimate.t_prev_cur[:3, 3] - truth[:3, 3])
+            for estimate, truth in _steps(odometer, zed_drive)
+        ]
+        return float(np.mean(errors))
+
+    both, forward = mean_error(OdometerConfig()), mean_error(
+        OdometerConfig(alignment_directions="forward")
+    )
+    assert both < 0.95 * forward, (both, forward)

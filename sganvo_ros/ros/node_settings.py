@@ -29,7 +29,7 @@ from sganvo_ros.ros.conversion import (
     FORWARD_OPTICAL_ROTATION,
 )
 from sganvo_ros.vo.network_input import INPUT_FITS
-from sganvo_ros.vo.odometer import OdometerConfig
+from sganvo_ros.vo.odometer import ALIGNMENT_DIRECTIONS, OdometerConfig
 from sganvo_ros.vo.stereo_depth import AUTO_MATCHER, MATCHER_CHOICES
 
 TOPIC_PARAMETERS = (
@@ -153,6 +153,13 @@ class NodeSettings:
         default=True,
         **_doc("align under the stereo-measured pixels alone, not the network's fill", live=True),
     )
+    alignment_directions: str = field(
+        default="auto",
+        **_doc(
+            "align forward, or both ways and take the mean; auto: both on a narrow pair",
+            live=True,
+        ),
+    )
     keyframe_max_flow_px: float = field(
         default=2.0,
         **_doc(
@@ -212,7 +219,7 @@ class NodeSettings:
         **_doc("stereo baseline, m, when no right CameraInfo came; 0 = wait", live=True),
     )
     covariance_scale: float = field(
-        default=0.465,
+        default=0.512,
         **_doc(
             "factor on sigma^2 H^-1, the refinement's step covariance", (1e-6, 1e6), live=True
         ),
@@ -339,6 +346,10 @@ class NodeSettings:
                 self.stereo_matcher in MATCHER_CHOICES,
                 " or ".join(MATCHER_CHOICES),
             ),
+            "alignment_directions": (
+                self.alignment_directions in ALIGNMENT_DIRECTIONS,
+                " or ".join(ALIGNMENT_DIRECTIONS),
+            ),
             "input_fit": (self.input_fit in INPUT_FITS, " or ".join(INPUT_FITS)),
             "refine_finest_level": (
                 self.refine_finest_level < self.refine_levels,
@@ -408,6 +419,7 @@ class NodeSettings:
             stereo_subpixel_iterations=self.stereo_subpixel_iterations,
             try_last_motion=self.try_last_motion,
             refine_on_measured=self.refine_on_measured,
+            alignment_directions=self.alignment_directions,
             align_width=self.align_width,
             keyframe_max_flow_px=self.keyframe_max_flow_px,
             refine_depth_noise_px=self.refine_depth_noise_px,

@@ -59,8 +59,8 @@ class StereoNoise:
 # matching on KITTI's rig (three drives at speed and two creeping), semi-global matching on
 # six through robot rigs (two each through a ZED-, a RealSense-D435- and an OAK-D-like camera).
 CALIBRATED_STEREO_NOISE: dict[str, StereoNoise] = {
-    "block": StereoNoise(stddev_px=1.36, offset_px=0.37, decorrelation=0.04),
-    "semi-global": StereoNoise(stddev_px=0.475, offset_px=0.1, decorrelation=0.125),
+    "block": StereoNoise(stddev_px=1.35, offset_px=0.308, decorrelation=0.04),
+    "semi-global": StereoNoise(stddev_px=0.5, offset_px=0.0906, decorrelation=0.2),
 }
 
 

@@ -13,7 +13,10 @@ Each frame's motion from the pose network is refined by direct photometric align
 under the frame's depth (:mod:`sganvo_ros.vo.motion_refinement`), unless
 ``refine_iterations`` is 0: the network gives the start and the metric scale, the
 alignment the precision. The image aligned against is a keyframe while the camera moves
-slowly (``keyframe_max_flow_px``, :mod:`sganvo_ros.vo.keyframe`), else the previous frame.
+slowly (``keyframe_max_flow_px``, :mod:`sganvo_ros.vo.keyframe`), else the previous frame;
+through a narrow stereo pair that alignment is also run backwards, under the previous
+frame's depth, and the two are averaged (``alignment_directions``,
+:mod:`sganvo_ros.vo.two_way`).
 
 The right image, when given, is used twice. With ``stereo_depth`` (the default) the
 network's depth is corrected wherever the stereo pair measures disparity
@@ -78,10 +81,17 @@ from sganvo_ros.vo.stereo_depth import (
     StereoDepthFusion,
     auto_matcher,
 )
+from sganvo_ros.vo.two_way import inverse_step_covariance, midpoint, midpoint_terms
 
 LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
 MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
 AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
+# alignment_directions: "auto" aligns both ways on a narrow pair, forward on a wide one
+ALIGNMENT_DIRECTIONS = ("auto", "forward", "both")
+# Gauss-Newton steps a level below full size of the alignment backwards: it starts at the
+# forward one's answer, and two reach the same motion as twenty for half the time
+# (docs/odometer_accuracy.md, "Aligning both ways")
+BACKWARD_ITERATIONS = 2
 AUTO = -1.0  # a covariance factor left to the matcher's calibration
 # StereoNoise's fields, by the OdometerConfig fields that set them
 STEREO_NOISE_FIELDS = {
@@ -138,7 +148,15 @@ class OdometerConfig:
     ``refine_on_measured``: with stereo fusion, align under the pixels stereo measured alone
     (as feature VO trusts only triangulated points), not under the network's fill between
     them; a frame with less than ``MIN_ALIGNMENT_MEASURED`` of its pixels measured falls back
-    to the fused depth. The depth returned is the fused one either way. ``align_width``: 0 =
+    to the fused depth. The depth returned is the fused one either way.
+    ``alignment_directions``: ``forward`` aligns the current frame to the previous one under
+    the current frame's depth; ``both`` also aligns the previous frame to the current one
+    under the previous frame's depth and takes the mean of the two motions
+    (:mod:`sganvo_ros.vo.two_way`: the depths' noises are independent, so the mean has half
+    their variance, for a second alignment's time); ``auto`` (the default) aligns both ways
+    on a narrow pair, the one ``auto`` matching gives semi-global matching, where the
+    depth's noise is most of a step's error, and forward on a wide one. A frame the keyframe
+    carries is aligned forward only. ``align_width``: 0 =
     stereo matching and the alignment run on the network's input; wider = on the same crop
     of the camera image at up to this width (:mod:`sganvo_ros.vo.alignment_view`: more
     accurate on large images and narrow pairs, and slower). ``keyframe_max_flow_px``: align
@@ -181,6 +199,7 @@ class OdometerConfig:
     refine_full_size_iterations: int = 2
     try_last_motion: bool = True
     refine_on_measured: bool = True
+    alignment_directions: str = "auto"
     align_width: int = 0
     keyframe_max_flow_px: float = 2.0
     refine_depth_noise_px: float = -1.0
@@ -193,7 +212,7 @@ class OdometerConfig:
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
-    covariance_scale: float = 0.465  # fitted by bench/covariance_consistency.py
+    covariance_scale: float = 0.512  # fitted by bench/covariance_consistency.py
     covariance_disparity_stddev_px: float = AUTO  # px of the aligned view, an effective noise
     covariance_disparity_offset_px: float = AUTO  # px of the aligned view
     covariance_decorrelation: float = AUTO
@@ -225,6 +244,11 @@ class OdometerConfig:
             )
         if not isinstance(self.align_width, int) or self.align_width < 0:
             raise ValueError(f"align_width must be 0 or a width in px, got {self.align_width!r}")
+        if self.alignment_directions not in ALIGNMENT_DIRECTIONS:
+            raise ValueError(
+                f"alignment_directions must be one of {ALIGNMENT_DIRECTIONS}, got "
+                f"{self.alignment_directions!r}"
+            )
         if self.stereo_matcher not in MATCHER_CHOICES:
             raise ValueError(
                 f"stereo matcher must be one of {MATCHER_CHOICES}, got {self.stereo_matcher!r}"
@@ -268,6 +292,16 @@ class OdometerConfig:
         if self.refine_depth_noise_px >= 0:
             return self.refine_depth_noise_px
         return AUTO_DEPTH_NOISE_PX if auto_matcher(fx_baseline_px) != "block" else 0.0
+
+    def aligns_both_ways(self, fx_baseline_px: float) -> bool:
+        """Whether ``alignment_directions`` aligns both ways on a rig of this ``fx * baseline``.
+
+        ``auto``: on a narrow pair, the one ``auto`` matching gives semi-global matching
+        (network px, m).
+        """
+        if self.alignment_directions == "auto":
+            return auto_matcher(fx_baseline_px) != "block"
+        return self.alignment_directions == "both"
 
     def stereo(self, fx_baseline_px: float) -> StereoDepthConfig:
         """Return the matcher's settings for a rig of this ``fx * baseline`` (network px, m)."""
@@ -415,6 +449,7 @@ class Odometer:
         self._frames_in_window = 0
         self._last_motion: torch.Tensor | None = None  # the last tracked frame's t_prev_cur
         self._previous_view: torch.Tensor | None = None  # its image as the alignment saw it
+        self._previous_depth: torch.Tensor | None = None  # and the depth it was aligned under
         self._keyframe: Keyframe | None = None  # what the next frame is aligned against
         self._slow_motion = False  # the last frames moved under the keyframe's flow limit
         self._last_stamp_ns: int | None = None
@@ -471,13 +506,11 @@ class Odometer:
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
                 depth = disparity_to_depth(disparity * self.network_width, fx, base)
             residual = None if right_t is None else stereo_residual(left_t, right_t, disparity)
-            motion, refinement, t_key_cur, alignment_depth = out.t_prev_cur[0], None, None, None
+            motion, refinement, backward, t_key_cur = out.t_prev_cur[0], None, None, None
+            alignment_depth = self._alignment_depth(view, disparity, measured_px, measured, base)
             # a reconfigured align_width changes the view's size: that one frame is not refined
             if not first and self._previous_view.shape == view.image.shape:
-                alignment_depth = self._alignment_depth(
-                    view, disparity, measured_px, measured, base
-                )
-                refinement, motion, t_key_cur = self._align(
+                refinement, backward, motion, t_key_cur = self._align(
                     view, alignment_depth, motion, residual, fx_baseline
                 )
         self._check_finite(stamp_ns, motion, out.t_prev_cur[0], depth, out.depth)
@@ -486,6 +519,7 @@ class Odometer:
         if lost_reason is None:
             self._state = state.detach()
             self._previous_view = view.image
+            self._previous_depth = alignment_depth
             self._last_motion = None if first else motion.float()
             self._frames_in_window = 1 if hidden_reset else self._frames_in_window + 1
         t_prev_cur = np.eye(4) if held else _rigid_float64(motion)
@@ -502,6 +536,7 @@ class Odometer:
             step_covariance, key_covariance, covariance_terms = self._step_covariance(
                 t_prev_cur,
                 refinement,
+                backward,
                 residual,
                 key_cur,
                 fx_baseline,
@@ -668,15 +703,17 @@ class Odometer:
         start: torch.Tensor,
         stereo: float | None,
         fx_baseline: float,
-    ) -> tuple[RefinementResult, torch.Tensor, torch.Tensor | None]:
+    ) -> tuple[RefinementResult, RefinementResult | None, torch.Tensor, torch.Tensor | None]:
         """Refine the network's motion ``start``: against the keyframe, else the last frame.
 
         ``fx_baseline``: the rig's ``f_x b`` in the view's pixels, for the depth-noise weights.
 
-        Returns the alignment, the frame's motion ``T_prev_cur`` and ``T_key_cur`` (None when
-        the keyframe did not carry the frame: then this frame becomes the next keyframe).
-        The keyframe's alignment counts only when it is kept and not lost; otherwise the
-        frame is aligned to the previous one, as without keyframes.
+        Returns the alignment, the one backwards (None unless it ran and was kept), the
+        frame's motion ``T_prev_cur`` and ``T_key_cur`` (None when the keyframe did not carry
+        the frame: then this frame becomes the next keyframe). The keyframe's alignment
+        counts only when it is kept and not lost; otherwise the frame is aligned to the
+        previous one, as without keyframes. An alignment to the previous frame is also run
+        backwards when ``alignment_directions`` asks for it (:meth:`_align_backwards`).
         """
         blur_px = 0.0
         if self._slow_motion:  # against the warp's pixel locking at sub-pixel flow
@@ -704,10 +741,14 @@ class Odometer:
                 still=t_key_prev,
                 fx_baseline=fx_baseline,
             )
-            if result.kept and self._lost_reason(stereo, result) is None:
-                return result, torch.linalg.inv(t_key_prev) @ result.motion, result.motion
-            if keyframe.frames == 0:  # the keyframe is the previous frame: nothing to retry
-                return result, result.motion, None
+            tracked = result.kept and self._lost_reason(stereo, result) is None
+            if keyframe.frames == 0:  # the keyframe is the previous frame
+                backward, motion = self._align_backwards(
+                    view, config, result, stereo, fx_baseline
+                )
+                return result, backward, motion, motion if tracked else None
+            if tracked:
+                return result, None, torch.linalg.inv(t_key_prev) @ result.motion, result.motion
         result = refine_motion(
             self._previous_view,
             view.image,
@@ -718,7 +759,48 @@ class Odometer:
             others,
             fx_baseline=fx_baseline,
         )
-        return result, result.motion, None
+        backward, motion = self._align_backwards(view, config, result, stereo, fx_baseline)
+        return result, backward, motion, None
+
+    def _align_backwards(
+        self,
+        view: AlignmentView,
+        config: RefinementConfig,
+        forward: RefinementResult,
+        stereo: float | None,
+        fx_baseline: float,
+    ) -> tuple[RefinementResult | None, torch.Tensor]:
+        """Align the previous frame to this one too, if asked; return it and the motion.
+
+        The motion is the midpoint of both directions (:mod:`sganvo_ros.vo.two_way`) when
+        the alignment backwards ran, was kept and is not lost, else ``forward``'s. It starts
+        from the inverse of ``forward``'s motion, under the previous frame's depth, with
+        ``BACKWARD_ITERATIONS`` steps a level below full size.
+        """
+        fx_baseline_net = fx_baseline / view.scale
+        if (
+            not forward.kept
+            or self._lost_reason(stereo, forward) is not None
+            or not self.config.aligns_both_ways(fx_baseline_net)
+            or self._previous_depth is None
+            or self._previous_depth.shape[-2:] != view.image.shape[-2:]
+        ):
+            return None, forward.motion
+        iterations = min(config.iterations, BACKWARD_ITERATIONS)
+        backward = refine_motion(
+            view.image,
+            self._previous_view,
+            self._previous_depth,
+            torch.linalg.inv(forward.motion),
+            view.intrinsics,
+            replace(config, iterations=iterations),
+            fx_baseline=fx_baseline,
+        )
+        if not backward.kept or self._lost_reason(stereo, backward) is not None:
+            return None, forward.motion
+        inverted = torch.linalg.inv(backward.motion.double()).cpu().numpy()
+        both = midpoint(forward.motion.double().cpu().numpy(), inverted)
+        return backward, torch.from_numpy(both).to(forward.motion)
 
     def _follow_keyframe(
         self, view: AlignmentView, t_key_cur: torch.Tensor | None, depth: torch.Tensor | None
@@ -745,6 +827,7 @@ class Odometer:
         self,
         t_prev_cur: np.ndarray,
         refinement: RefinementResult | None,
+        backward: RefinementResult | None,
         residual: float | None,
         t_key_cur: np.ndarray | None,
         fx_baseline: float,
@@ -753,29 +836,20 @@ class Odometer:
         """Return the step's covariance, that of ``T_key_cur`` (or None), and the step's terms.
 
         The alignment's of a kept refinement (of ``T_key_cur`` when the keyframe carried
-        the frame; ``fx_baseline`` of the aligned view in px m), else the fixed fallback.
+        the frame; ``fx_baseline`` of the aligned view in px m), with the alignment
+        ``backward`` when it ran (:func:`~sganvo_ros.vo.two_way.midpoint_terms`), else the
+        fixed fallback.
         """
         cfg = self.config
         if refinement is None or not refinement.kept or refinement.normal_matrix is None:
             return fixed_step_covariance(cfg, residual), None, None
         aligned = t_prev_cur if t_key_cur is None else t_key_cur
-        normal_matrix = refinement.normal_matrix.cpu().numpy()
-        photometric = alignment_covariance(normal_matrix, refinement.residual_variance, aligned)
-        offset = refinement.depth_offset_sensitivity.cpu().numpy()
-        depth_terms = (
-            alignment_covariance(
-                normal_matrix,
-                0.0,
-                aligned,
-                depth_sensitivity=sensitivity,
-                disparity_variance=1.0 / fx_baseline**2,
-            )
-            for sensitivity in (
-                refinement.depth_sensitivity.cpu().numpy(),
-                np.outer(offset, offset),
-            )
-        )
-        aligned_terms = (photometric, *depth_terms)  # of what was aligned: step or T_key_cur
+        aligned_terms = alignment_terms(refinement, aligned, fx_baseline)  # step or T_key_cur
+        if backward is not None and backward.normal_matrix is not None:
+            t_cur_prev = np.linalg.inv(aligned)
+            backward_terms = alignment_terms(backward, t_cur_prev, fx_baseline)
+            inverted = tuple(inverse_step_covariance(c, t_cur_prev) for c in backward_terms)
+            aligned_terms = midpoint_terms(aligned_terms, inverted)
         if t_key_cur is None:
             step = calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise)
             return step, None, aligned_terms
@@ -812,6 +886,30 @@ class Odometer:
                 f"stamp {stamp_ns} ns does not follow the previous {self._last_stamp_ns} ns; "
                 "call reset() to start a new sequence"
             )
+
+
+def alignment_terms(
+    refinement: RefinementResult, aligned: np.ndarray, fx_baseline: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return an alignment's covariance terms at unit factors: photometric, depth, offset.
+
+    ``aligned``: the transform it estimated, ``[4, 4]``; ``fx_baseline``: of the aligned view
+    (px m). What :func:`~sganvo_ros.vo.covariance.calibrated_covariance` combines.
+    """
+    normal_matrix = refinement.normal_matrix.cpu().numpy()
+    photometric = alignment_covariance(normal_matrix, refinement.residual_variance, aligned)
+    offset = refinement.depth_offset_sensitivity.cpu().numpy()
+    depth_terms = (
+        alignment_covariance(
+            normal_matrix,
+            0.0,
+            aligned,
+            depth_sensitivity=sensitivity,
+            disparity_variance=1.0 / fx_baseline**2,
+        )
+        for sensitivity in (refinement.depth_sensitivity.cpu().numpy(), np.outer(offset, offset))
+    )
+    return (photometric, *depth_terms)
 
 
 def stereo_residual(left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor) -> float:
