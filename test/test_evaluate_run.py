@@ -1,5 +1,6 @@
 """``sganvo-eval run``: the odometer over a KITTI folder or a bag, its files and its scores."""
 
+import argparse
 import json
 import re
 
@@ -11,8 +12,15 @@ from sganvo_ros.covariance_file import read_covariances
 from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.kitti2bag import convert
 from sganvo_ros.evaluate.cli import main
+from sganvo_ros.evaluate.run import add_arguments
 from sganvo_ros.pose_file import read_poses
-from sganvo_ros.vo.odometer import FrameFailure, Odometer, OdometerConfig, OdometerInputError
+from sganvo_ros.vo.odometer import (
+    ALIGNMENT_DIRECTIONS,
+    FrameFailure,
+    Odometer,
+    OdometerConfig,
+    OdometerInputError,
+)
 
 FRAMES = 12
 
@@ -209,10 +217,19 @@ def test_the_alignment_options_reach_the_odometer(inputs, tmp_path, monkeypatch)
     options = ["--align-width", "144", "--refine-finest-level", "1"]
     options += ["--refine-full-size-iterations", "5"]
     options += ["--keyframe-max-flow-px", "0", "--slow-blur-px", "2.5"]
+    options += ["--alignment-directions", "forward"]
     assert main(args + options + ["--out", str(tmp_path / "out")]) == 0
     assert seen[0].align_width == 144 and seen[0].refine_finest_level == 1
     assert seen[0].refine_full_size_iterations == 5
     assert seen[0].keyframe_max_flow_px == 0.0 and seen[0].slow_blur_px == 2.5
+    assert seen[0].alignment_directions == "forward"
+
+
+def test_the_spelt_out_alignment_directions_are_the_odometers():
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    (action,) = [a for a in parser._actions if a.dest == "alignment_directions"]
+    assert tuple(action.choices) == ALIGNMENT_DIRECTIONS
 
 
 def test_a_refinement_level_beyond_the_pyramid_is_one_error_line(inputs, tmp_path, capsys):

@@ -204,6 +204,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "odometer's, -1 = auto: 0.05 on a narrow stereo pair, off on a wide one; 0 = off)",
     )
     parser.add_argument(
+        "--alignment-directions",
+        # odometer.ALIGNMENT_DIRECTIONS; spelt out so the light subcommands never load torch
+        choices=("auto", "forward", "both"),
+        help="align each step forward, or both ways and take the mean (default: the "
+        "odometer's, auto: both ways on a narrow stereo pair, forward on a wide one)",
+    )
+    parser.add_argument(
         "--slow-blur-px",
         type=non_negative_float,
         help="blur both images by this Gaussian sigma (px) before aligning while the keyframe "
@@ -268,6 +275,7 @@ def run(args: argparse.Namespace) -> int:
         "keyframe_max_flow_px": args.keyframe_max_flow_px,
         "refine_depth_noise_px": args.refine_depth_noise_px,
         "slow_blur_px": args.slow_blur_px,
+        "alignment_directions": args.alignment_directions,
     }
     refinement = {key: value for key, value in given.items() if value is not None}
     odometer = Odometer.from_checkpoint(
