@@ -86,33 +86,35 @@ FINER_ROUNDS = 2
 # The covariance of the version before: one disparity noise for every matcher, no offset.
 BEFORE_SCALE = 0.63
 BEFORE_NOISE = StereoNoise(stddev_px=1.7, offset_px=0.0, decorrelation=0.03)
-# (name, sganvo-synth --rig, --profile, seed, --pixel-samples): KITTI's rig creeping, for the
-# calibration of block matching
+# (name, sganvo-synth --rig, --profile, seed, --size or None for the rig's own,
+# --pixel-samples): KITTI's rig creeping, for the calibration of block matching
 CREEP_CALIBRATIONS = (
-    ("creep_kitti_5300", "kitti", "slow_start", 5300, 1),
-    ("creep_kitti_5301", "kitti", "slow_start", 5301, 1),
+    ("creep_kitti_5300", "kitti", "slow_start", 5300, None, 1),
+    ("creep_kitti_5301", "kitti", "slow_start", 5301, None, 1),
 )
 # The same for semi-global matching, which the robot rigs get: two drives through each.
 RIG_CALIBRATIONS = (
-    ("cal_zed", "zed", "random", 5210, 1),
-    ("cal_d435", "realsense_d435", "random", 5211, 1),
-    ("cal_oak_d", "oak_d", "random", 5212, 1),
-    ("cal_zed_b", "zed", "random", 5213, 1),
-    ("cal_d435_b", "realsense_d435", "random", 5214, 1),
-    ("cal_oak_d_b", "oak_d", "random", 5215, 1),
+    ("cal_zed", "zed", "random", 5210, None, 1),
+    ("cal_d435", "realsense_d435", "random", 5211, None, 1),
+    ("cal_oak_d", "oak_d", "random", 5212, None, 1),
+    ("cal_zed_b", "zed", "random", 5213, None, 1),
+    ("cal_d435_b", "realsense_d435", "random", 5214, None, 1),
+    ("cal_oak_d_b", "oak_d", "random", 5215, None, 1),
 )
-# (name, sganvo-synth --rig, --profile, seed, --pixel-samples): held-out rig drives. The
-# last is slow_start_kitti again through pixels that integrate the light
-# (3x3 rays each): the one-ray renderer's aliased edges jump as the camera moves by a fraction
-# of a pixel, and at a creep that, not the odometer, is most of the error. It is left out of
-# the pools, which stay comparable with earlier runs.
+# The same fields: held-out rig drives. The last two are scored on their own, outside the
+# pools, which stay comparable with earlier runs. slow_start_kitti_3x3 is slow_start_kitti
+# again through pixels that integrate the light (3x3 rays each): the one-ray renderer's
+# aliased edges jump as the camera moves by a fraction of a pixel, and at a creep that, not
+# the odometer, is most of the error. zed_320 is a ZED at half size, narrower than the
+# network's 416 px, whose image is enlarged before matching.
 RIG_TESTS = (
-    ("zed", "zed", "random", 5200, 1),
-    ("d435", "realsense_d435", "random", 5201, 1),
-    ("oak_d", "oak_d", "random", 5202, 1),
-    ("slow_start_zed", "zed", "slow_start", 5203, 1),
-    ("slow_start_kitti", "kitti", "slow_start", 5204, 1),
-    ("slow_start_kitti_3x3", "kitti", "slow_start", 5204, 3),
+    ("zed", "zed", "random", 5200, None, 1),
+    ("d435", "realsense_d435", "random", 5201, None, 1),
+    ("oak_d", "oak_d", "random", 5202, None, 1),
+    ("slow_start_zed", "zed", "slow_start", 5203, None, 1),
+    ("slow_start_kitti", "kitti", "slow_start", 5204, None, 1),
+    ("slow_start_kitti_3x3", "kitti", "slow_start", 5204, None, 3),
+    ("zed_320", "zed", "random", 5221, (320, 240), 1),
 )
 CHI2_MEDIAN = {3: 2.365973884375338, 6: 5.348120627447122}  # chi-square's, by degrees of freedom
 
@@ -364,7 +366,7 @@ def main() -> int:
         return run_drive(odometer, KittiSequence(args.data, name), frames)
 
     def rig_pass(name: str, frames: int) -> DrivePass:
-        _, rig, profile, seed, samples = next(
+        _, rig, profile, seed, size, samples = next(
             r for r in (*RIG_TESTS, *CREEP_CALIBRATIONS, *RIG_CALIBRATIONS) if r[0] == name
         )
         root = args.rig_data / f"{name}_{frames}"
@@ -372,7 +374,14 @@ def main() -> int:
             LOG.info("rendering %s into %s", name, root)
             sensor = SensorModel(pixel_samples=samples)
             synthesize(
-                root, "00", frames, None, seed, sensor=sensor, profile=profile, rig=make_rig(rig)
+                root,
+                "00",
+                frames,
+                None,
+                seed,
+                sensor=sensor,
+                profile=profile,
+                rig=make_rig(rig, size),
             )
         LOG.info("drive %s", name)
         return run_drive(odometer, KittiSequence(root, "00"), frames)
@@ -431,11 +440,11 @@ def main() -> int:
     }
     rows = []
     slow = {name for name, _, profile, *_ in RIG_TESTS if profile == "slow_start"}
-    integrated = {name for name, *_, samples in RIG_TESTS if samples > 1}
+    apart = {name for name, *_, size, samples in RIG_TESTS if samples > 1 or size is not None}
     pools = {
         "all KITTI-rig tests": args.test,
-        "robot rigs at speed": [name for name in args.rig_test if name not in slow | integrated],
-        "slow starts": [name for name in args.rig_test if name in slow - integrated],
+        "robot rigs at speed": [name for name in args.rig_test if name not in slow | apart],
+        "slow starts": [name for name in args.rig_test if name in slow - apart],
     }
     for drive in [*args.test, *args.rig_test, *(name for name, d in pools.items() if d)]:
         names = pools.get(drive, [drive])

@@ -69,7 +69,10 @@ STAGES = {
     ),
     "+ aligned against a keyframe (the default before)": OdometerConfig(**_HALF_SIZE),
     "+ finished at full size by two steps (the default before)": OdometerConfig(**_PARABOLA),
-    "+ sub-pixel disparities refined on the pair (the node's default)": OdometerConfig(),
+    "+ sub-pixel disparities refined on the pair (the default before)": OdometerConfig(
+        stereo_prior_noise=0.0
+    ),
+    "+ each match averaged with the scaled network (the node's default)": OdometerConfig(),
     "the node's default, twenty steps at full size": OdometerConfig(
         refine_full_size_iterations=-1
     ),

@@ -69,6 +69,12 @@
     stereo_subpixel_iterations: 1  # [live, 0..10] Gauss-Newton steps that refine each stereo
                               # match below a pixel on the pair itself; 0 = the matcher's own
                               # interpolation, whose bias made every step about 0.6 % short
+    stereo_prior_noise: 0.15  # [live, 0..10] the depth image averages each stereo match with
+                              # the network scaled by the matches nearby, by their inverse
+                              # variances: a match's 0.5 px against this fraction of the scaled
+                              # network's disparity. Far points of a narrow pair then lean on
+                              # the network; 0 = the matches as measured. The motion aligns
+                              # under the matches alone and does not change
     try_last_motion: true     # [live] the refinement may start from the last frame's motion
                               # where it explains the images better than the network's
     refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under

@@ -13,6 +13,7 @@ from sganvo_ros.vo.covariance import (
     calibrated_covariance,
     compose_covariance,
     conjugate_covariance,
+    disparity_noise_gain,
     skew,
 )
 
@@ -135,6 +136,13 @@ def test_a_camera_mounted_at_the_base_origin_only_turns_the_axes():
     moved = conjugate_covariance(covariance, STEP, t_base_cam)
     # optical z (forward, variance 3) becomes base x
     np.testing.assert_allclose(np.diag(moved), [3.0, 1.0, 2.0, 6.0, 4.0, 5.0])
+
+
+def test_the_disparity_noise_grows_as_the_enlargement_squared_and_never_falls():
+    """A view no larger than the camera keeps the calibrated noise; an enlarged one loses."""
+    assert disparity_noise_gain(0.49) == disparity_noise_gain(1.0) == 1.0
+    assert disparity_noise_gain(1.3) == pytest.approx(1.69)
+    assert disparity_noise_gain(2.0) == pytest.approx(4.0)
 
 
 def test_skew_is_the_cross_product():

@@ -215,8 +215,10 @@ def test_stereo_depth_fusion_brings_the_depth_to_the_rendered_truth(tmp_path):
         return float(np.mean(np.abs(depth - seen[mask]) / seen[mask]))
 
     # the dense matcher: block matching measures a third of the pixels, and an untrained
-    # network's shape fills the rest (the motion aligns under the measured ones alone)
-    dense = OdometerConfig(stereo_depth=True, stereo_matcher="semi-global")
+    # network's shape fills the rest (the motion aligns under the measured ones alone); the
+    # matches are kept as measured, since the default averages them with a trained network
+    # whose scaled depth errs by about 15 %, and this one errs far more
+    dense = OdometerConfig(stereo_depth=True, stereo_matcher="semi-global", stereo_prior_noise=0.0)
     assert abs_rel(dense) < 0.5 * abs_rel(OdometerConfig(stereo_depth=False))
 
 
@@ -498,15 +500,25 @@ def _assert_starts_without_a_last_motion(call: dict) -> None:
 
 
 def test_the_refinement_aligns_under_the_measured_pixels_alone(monkeypatch):
+    """Under the matches as measured, whatever the depth image averages them with."""
     calls = _recording_refinement(monkeypatch)
-    forward = OdometerConfig(alignment_directions="forward")  # one alignment a frame
+    # one alignment a frame; the depth image keeps the matches as measured
+    forward = OdometerConfig(alignment_directions="forward", stereo_prior_noise=0.0)
     estimates = _run(Odometer(tiny_model(), forward), FRAMES[:3])
-    for call, estimate in zip(calls, estimates[1:], strict=True):
-        depth = call["depth"][0, 0].numpy()
+    aligned_under = [call["depth"] for call in calls]
+    for depth, estimate in zip(aligned_under, estimates[1:], strict=True):
+        depth = depth[0, 0].numpy()
         left_out = ~np.isfinite(depth)
         assert left_out.mean() == pytest.approx(1.0 - estimate.stereo_measured, abs=1e-6)
         np.testing.assert_allclose(depth[~left_out], estimate.depth[~left_out], rtol=1e-6)
         assert np.all(np.isfinite(estimate.depth))  # the returned depth is the fused one
+    calls.clear()
+    averaged = _run(Odometer(tiny_model(), replace(forward, stereo_prior_noise=0.15)), FRAMES[:3])
+    for call, depth in zip(calls, aligned_under, strict=True):
+        torch.testing.assert_close(call["depth"], depth, rtol=0, atol=0)
+    assert any(
+        not np.allclose(a.depth, b.depth) for a, b in zip(averaged, estimates, strict=True)
+    )
     calls.clear()
     _run(Odometer(tiny_model(), OdometerConfig(refine_on_measured=False)), FRAMES[:3])
     assert all(bool(torch.isfinite(call["depth"]).all()) for call in calls)

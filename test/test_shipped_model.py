@@ -203,3 +203,60 @@ def test_aligning_both_ways_lowers_the_step_error_through_a_narrow_pair(zed_driv
         OdometerConfig(alignment_directions="forward")
     )
     assert both < 0.95 * forward, (both, forward)
+
+
+def test_the_covariance_through_a_camera_narrower_than_the_network_matches_the_error(
+    tmp_path, monkeypatch
+) -> None:
+    """A 320x240 ZED is enlarged to the network's 416 px before matching: NEES near 1.
+
+    Its interpolated pixels hold no more than the camera's, so the disparity noise in the
+    view's pixels grows as the enlargement squared (``disparity_noise_gain``). Without
+    that the covariance was too small: on this drive a mean NEES of 4.1, where the full-size
+    ZED on the same path scores 1.5; with it, 1.8.
+    """
+    synthesize(tmp_path, "00", 50, seed=5221, profile="random", rig=make_rig("zed", (320, 240)))
+    drive = KittiSequence(tmp_path, "00")
+
+    def mean_nees() -> dict:
+        consistency = CovarianceConsistency.empty()
+        for estimate, truth in _steps(Odometer.from_checkpoint(shipped_checkpoint()), drive):
+            if estimate.covariance_source == "alignment":
+                consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
+        result = consistency.to_dict()
+        assert result["frames"] >= 45, result["frames"]
+        return result["full"]["mean_nees"]
+
+    with_gain = mean_nees()
+    monkeypatch.setattr(odometer_module, "disparity_noise_gain", lambda enlargement: 1.0)
+    without_gain = mean_nees()
+    assert 0.5 < with_gain < 2.0, with_gain
+    assert without_gain > 2.5, without_gain
+
+
+def test_the_depth_through_a_narrow_pair_leans_on_the_network_where_matches_are_weak(
+    tmp_path,
+) -> None:
+    """An OAK-D-like pair: far points have a pixel or two of disparity, and heavy-tailed errors.
+
+    Averaging each match with the network scaled by the matches nearby, by their inverse
+    variances (``stereo_prior_noise``), must lower the depth's Abs Rel against the matches as
+    measured (on this drive 0.207 against 0.248).
+    """
+    synthesize(tmp_path, "00", 20, seed=5230, profile="random", rig=make_rig("oak_d"))
+    drive = KittiSequence(tmp_path, "00")
+
+    def abs_rel(config: OdometerConfig) -> float:
+        odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=config)
+        depth = DepthEvaluation(DepthEvalConfig())
+        for position, frame in enumerate(drive.frames()):
+            estimate = odometer.step(
+                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+            )
+            truth = cropped(drive.depth(position), estimate.input_crop)
+            depth.images.append(evaluate_depth_map(truth, estimate.depth, depth.config))
+        return depth.metrics()["abs_rel"]
+
+    averaged = abs_rel(OdometerConfig())
+    as_measured = abs_rel(OdometerConfig(stereo_prior_noise=0.0))
+    assert averaged < 0.9 * as_measured, (averaged, as_measured)

@@ -8,7 +8,7 @@ from sganvo_ros.vo.stereo_depth import (
     MATCHERS,
     StereoDepthConfig,
     StereoDepthFusion,
-    fill_unmeasured,
+    fuse_with_network,
 )
 
 HEIGHT, WIDTH, DISPARITY = 64, 192, 6
@@ -41,10 +41,29 @@ def test_unmeasured_pixels_take_the_network_shape_at_the_nearby_scale():
     measured[:, :96] = DISPARITY
     network = np.full((HEIGHT, WIDTH), DISPARITY / 2.0, np.float32)  # half the true scale
     network[:, 150:] *= 1.5  # a step far from any measurement
-    fused = fill_unmeasured(measured, network, fill_window=31)
-    np.testing.assert_array_equal(fused[:, :96], DISPARITY)
+    fused = fuse_with_network(measured, network, 31, match_noise_px=0.5, prior_noise=0.15)
+    np.testing.assert_allclose(fused[:, :96], DISPARITY, rtol=1e-5)
     np.testing.assert_allclose(fused[:, 96:111], DISPARITY, rtol=1e-5)  # within 15 px
     np.testing.assert_array_equal(fused[:, 112:], network[:, 112:])  # none in the box
+
+
+def test_a_match_and_the_scaled_network_are_averaged_by_their_inverse_variances():
+    """A far match (small disparity) leans on the scaled network, a near one keeps itself."""
+    measured = np.full((HEIGHT, WIDTH), np.nan, np.float32)
+    measured[:, :96] = 1.0  # a far plane: 1 px
+    measured[:, 96:] = 10.0  # a near one
+    measured[32, 40], measured[32, 150] = 3.0, 13.0  # one stray match on each
+    network = np.where(np.arange(WIDTH) < 96, 2.0, 20.0).astype(np.float32)[None].repeat(HEIGHT, 0)
+    fused = fuse_with_network(measured, network, 5, match_noise_px=0.5, prior_noise=0.15)
+    for column, stray, plane in ((40, 3.0, 1.0), (150, 13.0, 10.0)):
+        net = network[32, column]  # the 5x5 box: 24 matches on the plane and the stray
+        prior = net * np.exp((24 * np.log(plane / net) + np.log(stray / net)) / 25)
+        share = (0.15 * prior) ** 2 / ((0.15 * prior) ** 2 + 0.25)
+        np.testing.assert_allclose(fused[32, column], prior + share * (stray - prior), rtol=1e-5)
+    assert abs(fused[32, 40] - 1.0) < 0.2 * abs(3.0 - 1.0)  # the far stray falls to its plane
+    assert abs(fused[32, 150] - 13.0) < 0.3 * abs(13.0 - 10.0)  # the near one stays near itself
+    kept = fuse_with_network(measured, network, 5, match_noise_px=0.5, prior_noise=0.0)
+    np.testing.assert_array_equal(kept, measured)
 
 
 def test_nothing_measured_leaves_the_network_unchanged():
@@ -104,6 +123,8 @@ def test_block_matching_measures_fewer_pixels_but_surer_ones(rendered_frame):
         ({"fill_window": 0}, "fill_window must be an odd"),
         ({"uniqueness_ratio": 101}, "uniqueness_ratio"),
         ({"min_disparity_px": 0.0}, "min_disparity_px"),
+        ({"match_noise_px": 0.0}, "match_noise_px"),
+        ({"prior_noise": -0.1}, "prior_noise"),
     ],
 )
 def test_bad_settings_name_themselves(settings, words):

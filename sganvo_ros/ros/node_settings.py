@@ -145,6 +145,15 @@ class NodeSettings:
             live=True,
         ),
     )
+    stereo_prior_noise: float = field(
+        default=0.15,
+        **_doc(
+            "the scaled network's disparity noise (a fraction) each stereo match is averaged "
+            "against in the depth image; 0 = the matches as measured",
+            (0.0, 10.0),
+            live=True,
+        ),
+    )
     try_last_motion: bool = field(
         default=True,
         **_doc("the refinement may start from the last frame's motion (sharp turns)", live=True),
@@ -417,6 +426,7 @@ class NodeSettings:
             stereo_depth=self.stereo_depth,
             stereo_matcher=self.stereo_matcher,
             stereo_subpixel_iterations=self.stereo_subpixel_iterations,
+            stereo_prior_noise=self.stereo_prior_noise,
             try_last_motion=self.try_last_motion,
             refine_on_measured=self.refine_on_measured,
             alignment_directions=self.alignment_directions,

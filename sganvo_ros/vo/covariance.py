@@ -64,6 +64,19 @@ CALIBRATED_STEREO_NOISE: dict[str, StereoNoise] = {
 }
 
 
+def disparity_noise_gain(enlargement: float) -> float:
+    """How many times the matcher's disparity noise exceeds the calibrated one, in view px.
+
+    ``enlargement``: the aligned view's width over the camera crop's (the calibration's
+    cameras are all at least as wide as the view, so 1 or less leaves the noise as
+    calibrated). A narrower camera's image is enlarged before matching, and its
+    interpolated pixels hold no more than the camera's own: each view pixel's gradient is
+    ``enlargement`` times weaker, and the matcher's block holds ``enlargement**2`` times
+    fewer independent pixels, so the disparity error grows as the enlargement squared.
+    """
+    return max(1.0, float(enlargement)) ** 2
+
+
 def skew(vector: np.ndarray) -> np.ndarray:
     """``[v]_x``, the matrix of ``v x .``."""
     x, y, z = np.asarray(vector, dtype=np.float64)

@@ -64,6 +64,7 @@ from sganvo_ros.vo.covariance import (
     alignment_covariance,
     calibrated_covariance,
     compose_covariance,
+    disparity_noise_gain,
 )
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
 from sganvo_ros.vo.motion_refinement import (
@@ -184,6 +185,10 @@ class OdometerConfig:
     ``stereo_subpixel_iterations``: Gauss-Newton steps that refine each matched disparity
     to a fraction of a pixel on the pair itself (0 = the matcher's own interpolation, whose
     bias made every step short; :mod:`sganvo_ros.vo.subpixel_disparity`).
+    ``stereo_prior_noise``: the locally scaled network's disparity noise, a fraction of
+    itself, against which each match is averaged in the depth returned (0 = the matches as
+    measured; :func:`~sganvo_ros.vo.stereo_depth.fuse_with_network`). The alignment aligns
+    under the matches alone, so it changes the depth image, not the motion.
 
     Lost tracking (``inf`` turns a test off): ``lost_stereo_residual`` and
     ``lost_photometric_residual`` bound the mean absolute stereo and temporal residuals
@@ -207,6 +212,7 @@ class OdometerConfig:
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
     stereo_subpixel_iterations: int = 1
+    stereo_prior_noise: float = 0.15
     input_fit: str = "crop"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
@@ -309,7 +315,9 @@ class OdometerConfig:
         if matcher == AUTO_MATCHER:
             matcher = auto_matcher(fx_baseline_px)
         return StereoDepthConfig(
-            matcher=matcher, subpixel_iterations=self.stereo_subpixel_iterations
+            matcher=matcher,
+            subpixel_iterations=self.stereo_subpixel_iterations,
+            prior_noise=self.stereo_prior_noise,
         )
 
     def stereo_noise(self, fx_baseline_px: float) -> StereoNoise:
@@ -540,6 +548,7 @@ class Odometer:
                 residual,
                 key_cur,
                 fx_baseline,
+                view.left.shape[1] / fit.crop[2],
                 self.config.stereo_noise(float(k_net[0, 0]) * base),
             )
             covariance_source = "fixed" if covariance_terms is None else "alignment"
@@ -831,12 +840,14 @@ class Odometer:
         residual: float | None,
         t_key_cur: np.ndarray | None,
         fx_baseline: float,
+        enlargement: float,
         noise: StereoNoise,
     ) -> tuple[np.ndarray, np.ndarray | None, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
         """Return the step's covariance, that of ``T_key_cur`` (or None), and the step's terms.
 
         The alignment's of a kept refinement (of ``T_key_cur`` when the keyframe carried
-        the frame; ``fx_baseline`` of the aligned view in px m), with the alignment
+        the frame; ``fx_baseline`` of the aligned view in px m, ``enlargement`` its width
+        over the camera crop's), with the alignment
         ``backward`` when it ran (:func:`~sganvo_ros.vo.two_way.midpoint_terms`), else the
         fixed fallback.
         """
@@ -844,10 +855,11 @@ class Odometer:
         if refinement is None or not refinement.kept or refinement.normal_matrix is None:
             return fixed_step_covariance(cfg, residual), None, None
         aligned = t_prev_cur if t_key_cur is None else t_key_cur
-        aligned_terms = alignment_terms(refinement, aligned, fx_baseline)  # step or T_key_cur
+        # the step's or T_key_cur's
+        aligned_terms = alignment_terms(refinement, aligned, fx_baseline, enlargement)
         if backward is not None and backward.normal_matrix is not None:
             t_cur_prev = np.linalg.inv(aligned)
-            backward_terms = alignment_terms(backward, t_cur_prev, fx_baseline)
+            backward_terms = alignment_terms(backward, t_cur_prev, fx_baseline, enlargement)
             inverted = tuple(inverse_step_covariance(c, t_cur_prev) for c in backward_terms)
             aligned_terms = midpoint_terms(aligned_terms, inverted)
         if t_key_cur is None:
@@ -889,23 +901,29 @@ class Odometer:
 
 
 def alignment_terms(
-    refinement: RefinementResult, aligned: np.ndarray, fx_baseline: float
+    refinement: RefinementResult,
+    aligned: np.ndarray,
+    fx_baseline: float,
+    enlargement: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return an alignment's covariance terms at unit factors: photometric, depth, offset.
 
     ``aligned``: the transform it estimated, ``[4, 4]``; ``fx_baseline``: of the aligned view
-    (px m). What :func:`~sganvo_ros.vo.covariance.calibrated_covariance` combines.
+    (px m); ``enlargement``: the view's width over the camera crop's, whose
+    :func:`~sganvo_ros.vo.covariance.disparity_noise_gain` the depth terms carry. What
+    :func:`~sganvo_ros.vo.covariance.calibrated_covariance` combines.
     """
     normal_matrix = refinement.normal_matrix.cpu().numpy()
     photometric = alignment_covariance(normal_matrix, refinement.residual_variance, aligned)
     offset = refinement.depth_offset_sensitivity.cpu().numpy()
+    disparity_stddev = disparity_noise_gain(enlargement) / fx_baseline
     depth_terms = (
         alignment_covariance(
             normal_matrix,
             0.0,
             aligned,
             depth_sensitivity=sensitivity,
-            disparity_variance=1.0 / fx_baseline**2,
+            disparity_variance=disparity_stddev**2,
         )
         for sensitivity in (refinement.depth_sensitivity.cpu().numpy(), np.outer(offset, offset))
     )

@@ -13,9 +13,16 @@ the network guesses from one image. So, beyond the paper, each frame's disparity
   intensities over a 9x9 window, the block matcher's block
   (:mod:`sganvo_ros.vo.subpixel_disparity`); the matchers' own parabola through the block
   costs put far points about 1 % too near;
-* elsewhere (texture-free walls, occlusions), the network's disparity times the geometric
-  mean of ``d_stereo / d_network`` over the measured pixels of a ``fill_window`` box around
-  it: the network gives the shape, the nearby measurements its scale.
+* the network's disparity times the geometric mean of ``d_stereo / d_network`` over the
+  measured pixels of a ``fill_window`` box around each pixel: the network gives the shape,
+  the nearby measurements its scale. Where nothing was measured (texture-free walls,
+  occlusions) that is the disparity; where a match was, the two are averaged by their
+  inverse variances, the match's ``match_noise_px`` against the scaled network's
+  ``prior_noise`` times itself. A match errs by 0.15 to 0.7 px whatever its range, with
+  heavy tails, so far points of a narrow pair (a disparity of a pixel or two) lean on the
+  scaled network and near ones keep their match. Through the D435- and
+  OAK-D-like rigs that took the depth's Abs Rel down by about a sixth; the alignment, which
+  aligns under the matches alone, does not see it (``docs/odometer_accuracy.md``);
 
 On a wide pair such as KITTI's, block matching is the faster choice and the better one for
 the motion, but not for the depth image (``docs/odometer_accuracy.md``): at 416x128 it takes
@@ -74,7 +81,11 @@ class StereoDepthConfig:
     far scene nearer (0.5 px made a D435's steps 2.4 % short, 0.25 px 1.7 %).
     ``subpixel_iterations``: Gauss-Newton steps of
     :func:`~sganvo_ros.vo.subpixel_disparity.refine_disparity` on each match (0 = the
-    matcher's own parabola), over ``subpixel_window`` (odd, px).
+    matcher's own parabola), over ``subpixel_window`` (odd, px). ``match_noise_px`` and
+    ``prior_noise``: the standard deviations of a match (px) and of the locally scaled
+    network (a fraction of its disparity) that :func:`fuse_with_network` weighs them by;
+    ``prior_noise`` 0 keeps the matches as measured. The scaled network's error at the
+    matched pixels of the robot-rig calibration drives is 14 % (robust spread).
     """
 
     matcher: str = "semi-global"
@@ -84,6 +95,8 @@ class StereoDepthConfig:
     min_disparity_px: float = 0.25
     subpixel_iterations: int = 1
     subpixel_window: int = 9
+    match_noise_px: float = 0.5
+    prior_noise: float = 0.15
 
     def __post_init__(self) -> None:
         if self.matcher not in MATCHERS:
@@ -110,6 +123,14 @@ class StereoDepthConfig:
         if not (math.isfinite(self.min_disparity_px) and self.min_disparity_px > 0):
             raise ValueError(
                 f"stereo min_disparity_px must be a positive number, got {self.min_disparity_px}"
+            )
+        if not (math.isfinite(self.match_noise_px) and self.match_noise_px > 0):
+            raise ValueError(
+                f"stereo match_noise_px must be a positive number, got {self.match_noise_px}"
+            )
+        if not (math.isfinite(self.prior_noise) and self.prior_noise >= 0):
+            raise ValueError(
+                f"stereo prior_noise must be a number >= 0, got {self.prior_noise}"
             )
 
 
@@ -165,12 +186,19 @@ class StereoDepthFusion:
         return self.fill(measured, network_disparity_px), np.isfinite(measured)
 
     def fill(self, measured_px: np.ndarray, network_disparity_px: np.ndarray) -> np.ndarray:
-        """Return :func:`fill_unmeasured` of a measurement (NaN = none) with this config."""
-        return fill_unmeasured(measured_px, network_disparity_px, self.config.fill_window)
+        """Return :func:`fuse_with_network` of a measurement (NaN = none) with this config."""
+        config = self.config
+        return fuse_with_network(
+            measured_px,
+            network_disparity_px,
+            config.fill_window,
+            config.match_noise_px,
+            config.prior_noise,
+        )
 
 
-def fill_unmeasured(measured: np.ndarray, network: np.ndarray, fill_window: int) -> np.ndarray:
-    """Keep the measured disparities; elsewhere scale the network's by its nearby error.
+def scaled_network(measured: np.ndarray, network: np.ndarray, fill_window: int) -> np.ndarray:
+    """Return the network's disparity scaled by its error against the nearby matches.
 
     The scale is the geometric mean of ``measured / network`` over the measured pixels of the
     ``fill_window`` box around each pixel, 1 where the box holds none. Float32 ``[H, W]``.
@@ -182,7 +210,31 @@ def fill_unmeasured(measured: np.ndarray, network: np.ndarray, fill_window: int)
     weight = cv2.blur(valid.astype(np.float32), window, borderType=cv2.BORDER_REFLECT)
     total = cv2.blur(log_ratio.astype(np.float32), window, borderType=cv2.BORDER_REFLECT)
     scale = np.exp(np.divide(total, weight, out=np.zeros_like(total), where=weight > 1e-3))
-    return np.where(valid, measured, network * scale).astype(np.float32)
+    return network * scale
+
+
+def fuse_with_network(
+    measured: np.ndarray,
+    network: np.ndarray,
+    fill_window: int,
+    match_noise_px: float,
+    prior_noise: float,
+) -> np.ndarray:
+    """Return the disparity of each pixel from its match (NaN = none) and the network's.
+
+    The :func:`scaled_network` disparity where nothing was measured; where a match was, its
+    inverse-variance mean with the scaled network, of standard deviations
+    ``match_noise_px`` and ``prior_noise`` times the scaled disparity (``prior_noise`` 0:
+    the match). Float32 ``[H, W]``.
+    """
+    valid = np.isfinite(measured)
+    prior = scaled_network(measured, network, fill_window)
+    if prior_noise == 0:
+        return np.where(valid, measured, prior).astype(np.float32)
+    prior_variance = (prior_noise * prior) ** 2
+    match_share = prior_variance / (prior_variance + match_noise_px**2)
+    mean = prior + match_share * (np.where(valid, measured, prior) - prior)
+    return mean.astype(np.float32)
 
 
 def _create_matcher(config: StereoDepthConfig, search_px: int) -> cv2.StereoMatcher:
