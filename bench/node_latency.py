@@ -8,11 +8,18 @@ per second counts odometry messages over the time they span. The odometer-only f
 ``Odometer.step`` in this process with the node's torch thread count. Prints a markdown table.
 
     .venv/bin/python bench/node_latency.py [--checkpoint C] [--rates 10 30] [--frames 100] \
-        [--size 1241x376] [--encoding mono8] [--large-images-profile]
+        [--size 1241x376] [--encoding mono8] [--large-images-profile] [--waiting-pairs 1]
 
 ``--size`` renders the drive at that size (KITTI's full 1241x376, say), ``--encoding`` sends
 it as ``rgb8`` or ``mono8``, and ``--large-images-profile`` gives this process and
 ``vo_node`` ``config/fastdds_large_images.xml`` (README, "Big images over DDS").
+``--waiting-pairs`` sets the node's mailbox (default: the node's own).
+
+Each rate's row also says where the frames that gave no odometry went, from the node's own
+counters (``/diagnostics``) over that rate's frames: images that never reached the node (the
+transport), left images left without a right one (``dropped_unpaired``: pairing), pairs
+pushed out of the node's mailbox while the worker was busy (``dropped_busy``: the odometer
+too slow), and any other reason the node counted.
 
 Without ``--checkpoint`` the shipped model is used, or (not installed yet) a randomly
 initialised ``lite`` network, which takes the same time per frame.
@@ -45,6 +52,7 @@ from sganvo_ros.ros.conversion import (
 )
 from sganvo_ros.ros.demo import OutputRecorder, start_vo_node, stop_vo_node
 from sganvo_ros.ros.node_settings import bag_topic_parameters
+from sganvo_ros.ros.node_status import COUNTERS
 
 LARGE_IMAGES_PROFILE = Path(__file__).resolve().parents[1] / "config/fastdds_large_images.xml"
 
@@ -118,8 +126,30 @@ class StereoSender:
         return array_to_image(rgb, "rgb8", header)
 
 
+def _counters(recorder) -> dict[str, int]:
+    """Return the node's counters from the first status it publishes after this call."""
+    seen = recorder.count("status")
+    recorder.wait(lambda: recorder.count("status") > seen, 10.0, "a vo_node status")
+    return {k: int(v) for k, v in recorder.status().items() if k in COUNTERS}
+
+
+def losses(sent: int, before: dict[str, int], after: dict[str, int]) -> dict[str, int]:
+    """Where the frames sent between two counter snapshots went, when not processed.
+
+    ``transport``: left or right images that never reached the node; then each counter of
+    thrown-away input that rose (``dropped_busy``, ``dropped_unpaired``, ...), by name.
+    """
+    rose = {k: after[k] - before.get(k, 0) for k in after}
+    arrived = min(rose["received_left"], rose["received_right"])
+    where = {"transport": max(0, sent - arrived)}
+    thrown_away = ("dropped_", "bad_", "failed_frames")
+    where.update({name: n for name, n in rose.items() if n and name.startswith(thrown_away)})
+    return where
+
+
 def measure_node(sender, recorder, rate_hz: float, count: int) -> dict:
     """Send ``count`` frames at ``rate_hz``; return throughput, latency and drops."""
+    counters_before = _counters(recorder)
     before = recorder.count("odom")
     sent: set[int] = set()
     start = time.monotonic()
@@ -144,6 +174,7 @@ def measure_node(sender, recorder, rate_hz: float, count: int) -> dict:
         "fps": (len(received) - 1) / span,
         "p50": float(np.percentile(latency_ms, 50)),
         "p95": float(np.percentile(latency_ms, 95)),
+        "lost": losses(count, counters_before, _counters(recorder)),
     }
 
 
@@ -178,6 +209,9 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="Fast DDS with config/fastdds_large_images.xml here and in vo_node",
     )
+    parser.add_argument(
+        "--waiting-pairs", type=int, default=None, help="vo_node's waiting_pairs (its default)"
+    )
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if args.large_images_profile:  # before this process's DDS participant starts
@@ -191,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
         frames = list(open_stereo_source(work / "kitti", "00"))
         recorder = OutputRecorder()
         parameters = {"checkpoint": checkpoint, "status_period": 1.0, **bag_topic_parameters()}
+        if args.waiting_pairs is not None:
+            parameters["waiting_pairs"] = args.waiting_pairs
         node = start_vo_node(parameters, work / "node.log")
         try:
             sender = StereoSender(
@@ -206,16 +242,18 @@ def main(argv: list[str] | None = None) -> int:
         odometer_mean, odometer_p95 = measure_odometer(checkpoint, frames, threads)
     machine = f"{cpu_name()}, {os.cpu_count()} cores"
     transport = "fastdds_large_images.xml" if args.large_images_profile else "Fast DDS defaults"
+    waiting = "" if args.waiting_pairs is None else f", waiting_pairs {args.waiting_pairs}"
     print(
-        f"vo_node over DDS, {args.size} {args.encoding} stereo, {transport}, {label}, "
+        f"vo_node over DDS, {args.size} {args.encoding} stereo, {transport}{waiting}, {label}, "
         f"on {machine}\n"
     )
-    print("| input rate | sent | received | frames/s | latency p50 | latency p95 |")
-    print("|---:|---:|---:|---:|---:|---:|")
+    print("| input rate | sent | received | frames/s | latency p50 | latency p95 | lost where |")
+    print("|---:|---:|---:|---:|---:|---:|---|")
     for r in results:
+        where = ", ".join(f"{k} {v}" for k, v in r["lost"].items() if v) or "none"
         print(
             f"| {r['rate']:.0f} Hz | {r['sent']} | {r['received']} | {r['fps']:.1f} "
-            f"| {r['p50']:.1f} ms | {r['p95']:.1f} ms |"
+            f"| {r['p50']:.1f} ms | {r['p95']:.1f} ms | {where} |"
         )
     print(
         f"\nodometer alone ({threads} torch thread{'s' if threads > 1 else ''}): "

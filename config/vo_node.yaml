@@ -24,6 +24,10 @@
     left_camera_info_topic: "/kitti/camera_color_left/camera_info"  # K of the left camera
     right_camera_info_topic: "/kitti/camera_color_right/camera_info"  # P[0,3] = -fx * baseline
     pairing_tolerance: 0.01   # [live, 0..1 s] largest left/right stamp difference of a pair
+    waiting_pairs: 2          # [1..100] stereo pairs that may wait for the odometer: a frame
+                              # slower than the camera's period delays the next instead of
+                              # losing it. A full mailbox drops the oldest (dropped_busy);
+                              # 1 = only the newest, the least latency, a loss per slow frame
     qos_reliability: "best_effort"  # input QoS: best_effort (sensor data, default) or reliable
     qos_depth: 5              # [1, 1000] input QoS history depth
     # Without CameraInfo the node parks the newest pair and waits, unless these are set [live]:

@@ -235,6 +235,35 @@ def test_a_reset_counts_the_pair_it_drops(rig):
     )
 
 
+@pytest.mark.parametrize(
+    ("waiting_pairs", "processed", "dropped"), [(2, [0, 2, 3], 1), (1, [0, 3], 2)]
+)
+def test_a_slow_frame_delays_the_next_ones_until_the_mailbox_is_full(
+    rig, waiting_pairs, processed, dropped
+):
+    """While frame 0 is in the network, frames 1 to 3 arrive: the newest ``waiting_pairs`` wait."""
+    node, driver, recorder, _, _ = rig(waiting_pairs=waiting_pairs)
+    step, entered, release = node.odometer.step, threading.Event(), threading.Event()
+    stamps = []
+
+    def held_step(*args, **kwargs):  # frame 0 stays in the network until released
+        entered.set()
+        release.wait(WAIT)
+        stamps.append(args[3])
+        return step(*args, **kwargs)
+
+    node.odometer.step = held_step
+    driver.send(*FRAMES[0], START_NS)
+    wait_until(entered.is_set, WAIT, "the worker to take frame 0")
+    for i in (1, 2, 3):
+        driver.send(*FRAMES[i], START_NS + i * PERIOD_NS)
+    wait_until(lambda: node.status()["pairs"] == 4, WAIT, "frames 1 to 3 to be paired")
+    release.set()
+    wait_until(lambda: frames_accounted_for(node.status()) == 4, WAIT, "frames 0 to 3")
+    assert stamps == [START_NS + i * PERIOD_NS for i in processed]
+    assert node.status()["dropped_busy"] == dropped
+
+
 def test_a_failed_frame_publishes_nothing_and_is_counted(rig, tmp_path):
     node, driver, recorder, _, _ = rig(trajectory_file=str(tmp_path / "trajectory.txt"))
     poison_model(node.odometer.model, on_call=2)

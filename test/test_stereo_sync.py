@@ -69,6 +69,16 @@ def test_mailbox_keeps_the_latest_and_counts_drops():
     assert box.dropped == 2
 
 
+def test_a_larger_mailbox_hands_out_the_oldest_and_pushes_it_out_when_full():
+    box: LatestMailbox[int] = LatestMailbox(capacity=2)
+    assert box.put(1) is False and box.put(2) is False
+    assert box.put(3) is True  # 1 is pushed out, never taken
+    assert [box.get(timeout=0), box.get(timeout=0), box.get(timeout=0)] == [2, 3, None]
+    assert box.dropped == 1
+    with pytest.raises(ValueError, match="capacity"):
+        LatestMailbox(capacity=0)
+
+
 def test_mailbox_wakes_a_blocked_reader():
     box: LatestMailbox[str] = LatestMailbox()
     received = []

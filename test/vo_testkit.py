@@ -109,15 +109,23 @@ class Spinner:
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
+        self._spinning = threading.Event()
+        self._spinning.set()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self.errors: list[BaseException] = []
         self._thread.start()
 
     def _spin(self) -> None:
+        """Spin until :meth:`close` asks it to stop; the executor is shut down only after.
+
+        Shutting the executor down while this thread waits in it races with that wait (the
+        executor's guard condition is destroyed under it), so the loop stops first.
+        """
         from rclpy.executors import ExternalShutdownException
 
         try:
-            self.executor.spin()
+            while self._spinning.is_set():
+                self.executor.spin_once(timeout_sec=0.05)
         except ExternalShutdownException:
             pass
         except BaseException as err:  # a callback raised: the test must see it
@@ -135,8 +143,9 @@ class Spinner:
     def close(self) -> None:
         import rclpy
 
-        self.executor.shutdown()
+        self._spinning.clear()
         self._thread.join(timeout=10)
+        self.executor.shutdown()
         for node in self.nodes:
             if hasattr(node, "close"):
                 node.close()

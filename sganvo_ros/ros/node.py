@@ -2,10 +2,12 @@
 
 Threads: the executor thread runs the subscriptions, decodes and validates each message,
 pairs left and right by stamp (:class:`~sganvo_ros.vo.stereo_sync.StereoPairer`) and drops
-the pair into a one-slot keep-latest mailbox; a worker thread takes the newest pair, runs
-the :class:`~sganvo_ros.vo.odometer.Odometer` and publishes. When frames arrive faster than the
-network runs, older pairs are overwritten (counted as ``dropped_busy``) rather than queued,
-so the output lags the camera by at most one frame. A bad message is counted under its
+the pair into a mailbox of the newest ``waiting_pairs`` pairs; a worker thread takes the
+oldest of them, runs the :class:`~sganvo_ros.vo.odometer.Odometer` and publishes. So a frame
+that takes longer than the camera's period delays the next one rather than losing it; when
+frames keep arriving faster than the odometer runs, the oldest waiting pair is pushed out
+(counted as ``dropped_busy``), and the output lags the camera by at most ``waiting_pairs``
+frames. A bad message is counted under its
 reason, warned about at most once per ``warn_period`` per reason, and never raises out of
 a callback; a frame whose estimate is not finite is counted as failed and publishes nothing.
 A frame that lost tracking publishes only its odometry: the held pose with a covariance of
@@ -124,7 +126,7 @@ class VoNode(Node):
         self._pairer: StereoPairer[tuple[np.ndarray, str]] = StereoPairer(
             int(round(s.pairing_tolerance * 1e9))
         )
-        self._mailbox: LatestMailbox[_Frame] = LatestMailbox()
+        self._mailbox: LatestMailbox[_Frame] = LatestMailbox(s.waiting_pairs)
         self._left_calibration: tuple[np.ndarray, int, int] | None = None
         self._right_baseline: float | None = None
         self._waiting: _Frame | None = None  # newest pair that waits for a CameraInfo

@@ -71,6 +71,14 @@ class NodeSettings:
         default=0.01,
         **_doc("max left/right stamp difference of a stereo pair, s", (0.0, 1.0), live=True),
     )
+    waiting_pairs: int = field(
+        default=2,
+        **_doc(
+            "stereo pairs that may wait for the odometer; a full mailbox drops the oldest "
+            "(dropped_busy). 1 = only the newest: the least latency, a loss per slow frame",
+            (1, 100),
+        ),
+    )
     qos_reliability: str = field(
         default="best_effort", **_doc("input QoS: best_effort (sensor data) or reliable")
     )

@@ -3,8 +3,9 @@
 Left and right images arrive on separate topics, so a pair is formed here from the two
 streams by stamp, within a tolerance; camera intrinsics change rarely, so the latest one of
 each side is kept rather than matched per frame. The worker that runs the network is slower
-than the camera on small machines: it takes frames from a one-slot mailbox that always holds
-the newest pair, so latency stays bounded and every overwritten pair is counted as dropped.
+than the camera on small machines: it takes frames from a small mailbox that holds the newest
+pairs, oldest first, so one slow frame delays the next instead of losing it, latency stays
+bounded, and every pair pushed out unprocessed is counted as dropped.
 Nothing here imports ROS, so it is tested and reused without a ROS install.
 """
 
@@ -98,37 +99,38 @@ class StereoPairer(Generic[T]):
 
 
 class LatestMailbox(Generic[T]):
-    """A thread-safe one-slot mailbox: ``put`` overwrites, ``get`` blocks for the newest item.
+    """A thread-safe mailbox of the newest ``capacity`` items; ``get`` takes the oldest of them.
 
-    ``dropped`` counts items overwritten before anyone took them.
+    ``put`` into a full mailbox pushes the oldest item out, counted in ``dropped``. With a
+    capacity of 1 it keeps only the newest item: the least latency, and a loss whenever one
+    item comes while the last is still being worked on.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, capacity: int = 1) -> None:
+        if not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"mailbox capacity must be a positive integer, got {capacity!r}")
         self._condition = threading.Condition()
-        self._item: T | None = None
-        self._full = False
+        self._items: deque[T] = deque()
+        self._capacity = capacity
         self._closed = False
         self.dropped = 0
 
     def put(self, item: T) -> bool:
-        """Store ``item``; return True when it replaced one that was never taken."""
+        """Store ``item``; return True when that pushed out one that was never taken."""
         with self._condition:
-            replaced = self._full
-            if replaced:
+            pushed_out = len(self._items) == self._capacity
+            if pushed_out:
+                self._items.popleft()
                 self.dropped += 1
-            self._item = item
-            self._full = True
+            self._items.append(item)
             self._condition.notify()
-            return replaced
+            return pushed_out
 
     def get(self, timeout: float | None = None) -> T | None:
-        """Take the newest item, waiting up to ``timeout`` s; None on timeout or when closed."""
+        """Take the oldest item, waiting up to ``timeout`` s; None on timeout or when closed."""
         with self._condition:
-            self._condition.wait_for(lambda: self._full or self._closed, timeout)
-            if not self._full:
-                return None
-            item, self._item, self._full = self._item, None, False
-            return item
+            self._condition.wait_for(lambda: self._items or self._closed, timeout)
+            return self._items.popleft() if self._items else None
 
     def close(self) -> None:
         """Wake every waiting ``get`` for good (shutdown)."""

@@ -1,0 +1,30 @@
+"""``bench/node_latency.py`` says where the frames that gave no odometry went."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+import node_latency  # noqa: E402
+
+
+def test_frames_that_never_arrived_are_the_transports_and_the_rest_are_named():
+    before = {"received_left": 20, "received_right": 20, "dropped_busy": 1, "processed": 19}
+    after = {
+        "received_left": 118,
+        "received_right": 116,
+        "dropped_busy": 4,
+        "dropped_unpaired": 2,
+        "bad_size": 0,
+        "processed": 110,
+    }
+    assert node_latency.losses(100, before, after) == {
+        "transport": 4,  # 96 right images of 100 arrived
+        "dropped_busy": 3,
+        "dropped_unpaired": 2,
+    }
+
+
+def test_nothing_lost_is_an_empty_transport_count():
+    counts = {"received_left": 50, "received_right": 50, "dropped_busy": 0}
+    after = {"received_left": 150, "received_right": 150, "dropped_busy": 0}
+    assert node_latency.losses(100, counts, after) == {"transport": 0}
