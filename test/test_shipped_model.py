@@ -165,6 +165,15 @@ def _steps(odometer: Odometer, drive: KittiSequence) -> list[tuple[object, np.nd
     return steps
 
 
+def _step_consistency(drive: KittiSequence) -> dict:
+    """Score the default odometer's step covariance against its error over ``drive``."""
+    consistency = CovarianceConsistency.empty()
+    for estimate, truth in _steps(Odometer.from_checkpoint(shipped_checkpoint()), drive):
+        if estimate.covariance_source == "alignment":
+            consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
+    return consistency.to_dict()
+
+
 def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None:
     """A ZED-like rig at speed, through the node's default odometer: NEES near 1.
 
@@ -174,11 +183,7 @@ def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None
     uncertain for a filter. The shipped covariance scores 1.10 and 0.75 (aligned both ways,
     as the default does through a narrow pair).
     """
-    consistency = CovarianceConsistency.empty()
-    for estimate, truth in _steps(Odometer.from_checkpoint(shipped_checkpoint()), zed_drive):
-        if estimate.covariance_source == "alignment":
-            consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
-    result = consistency.to_dict()
+    result = _step_consistency(zed_drive)
     assert result["frames"] >= 45, result["frames"]
     assert 0.5 < result["full"]["mean_nees"] < 2.5, result
     assert result["rotation"]["mean_nees"] > 0.3, result
@@ -218,12 +223,8 @@ def test_the_covariance_through_a_camera_narrower_than_the_network_matches_the_e
     synthesize(tmp_path, "00", 50, seed=5221, profile="random", rig=make_rig("zed", (320, 240)))
     drive = KittiSequence(tmp_path, "00")
 
-    def mean_nees() -> dict:
-        consistency = CovarianceConsistency.empty()
-        for estimate, truth in _steps(Odometer.from_checkpoint(shipped_checkpoint()), drive):
-            if estimate.covariance_source == "alignment":
-                consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
-        result = consistency.to_dict()
+    def mean_nees() -> float:
+        result = _step_consistency(drive)
         assert result["frames"] >= 45, result["frames"]
         return result["full"]["mean_nees"]
 
