@@ -8,12 +8,14 @@ per second counts odometry messages over the time they span. The odometer-only f
 ``Odometer.step`` in this process with the node's torch thread count. Prints a markdown table.
 
     .venv/bin/python bench/node_latency.py [--checkpoint C] [--rates 10 30] [--frames 100] \
-        [--size 1241x376] [--encoding mono8] [--large-images-profile] [--waiting-pairs 1]
+        [--size 1241x376] [--encoding mono8] [--large-images-profile] [--waiting-pairs 1] \
+        [--pipelined-network false]
 
 ``--size`` renders the drive at that size (KITTI's full 1241x376, say), ``--encoding`` sends
 it as ``rgb8`` or ``mono8``, and ``--large-images-profile`` gives this process and
 ``vo_node`` ``config/fastdds_large_images.xml`` (README, "Big images over DDS").
-``--waiting-pairs`` sets the node's mailbox (default: the node's own).
+``--waiting-pairs`` sets the node's mailbox and ``--pipelined-network`` whether its network
+runs in a thread of its own (default: the node's own).
 
 Each rate's row also says where the frames that gave no odometry went, from the node's own
 counters (``/diagnostics``) over that rate's frames: images that never reached the node (the
@@ -212,6 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--waiting-pairs", type=int, default=None, help="vo_node's waiting_pairs (its default)"
     )
+    parser.add_argument(
+        "--pipelined-network",
+        choices=("true", "false"),
+        default=None,
+        help="vo_node's pipelined_network (its default)",
+    )
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if args.large_images_profile:  # before this process's DDS participant starts
@@ -227,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
         parameters = {"checkpoint": checkpoint, "status_period": 1.0, **bag_topic_parameters()}
         if args.waiting_pairs is not None:
             parameters["waiting_pairs"] = args.waiting_pairs
+        if args.pipelined_network is not None:
+            parameters["pipelined_network"] = args.pipelined_network == "true"
         node = start_vo_node(parameters, work / "node.log")
         try:
             sender = StereoSender(
@@ -243,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
     machine = f"{cpu_name()}, {os.cpu_count()} cores"
     transport = "fastdds_large_images.xml" if args.large_images_profile else "Fast DDS defaults"
     waiting = "" if args.waiting_pairs is None else f", waiting_pairs {args.waiting_pairs}"
+    if args.pipelined_network is not None:
+        waiting += f", pipelined_network {args.pipelined_network}"
     print(
         f"vo_node over DDS, {args.size} {args.encoding} stereo, {transport}{waiting}, {label}, "
         f"on {machine}\n"

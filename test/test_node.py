@@ -128,8 +128,14 @@ def offline_base_poses(indices, reset_every=-1):
     return np.stack(poses)
 
 
-def test_outputs_carry_the_left_stamp_and_match_the_offline_odometer(rig, tmp_path):
-    node, driver, recorder, _, _ = rig(trajectory_file=str(tmp_path / "trajectory.txt"))
+@pytest.mark.parametrize("pipelined_network", [True, False])
+def test_outputs_carry_the_left_stamp_and_match_the_offline_odometer(
+    rig, tmp_path, pipelined_network
+):
+    node, driver, recorder, _, _ = rig(
+        trajectory_file=str(tmp_path / "trajectory.txt"), pipelined_network=pipelined_network
+    )
+    assert len(node._threads) == (2 if pipelined_network else 1)
     send_and_wait(driver, recorder, range(5))
     wait_until(lambda: recorder.count("depth_info") >= 5, WAIT, "depth camera_info")
     odometry = recorder.get("odom")
@@ -201,14 +207,14 @@ def test_reset_service_and_a_stamp_going_back_restart_the_trajectory(rig):
 def test_a_reset_counts_the_pair_it_drops(rig):
     """Every pair is processed or counted: the one waiting at a reset is ``dropped_reset``."""
     node, driver, recorder, harness, _ = rig()
-    step, entered, release = node.odometer.step, threading.Event(), threading.Event()
+    finish, entered, release = node.odometer.finish, threading.Event(), threading.Event()
 
-    def held_step(*args, **kwargs):  # frame 0 stays in the network until released
+    def held_finish(*args, **kwargs):  # frame 0 stays in the odometer until released
         entered.set()
         release.wait(WAIT)
-        return step(*args, **kwargs)
+        return finish(*args, **kwargs)
 
-    node.odometer.step = held_step
+    node.odometer.finish = held_finish
     client = harness.create_client(Trigger, "/vo_node/reset")
     assert client.wait_for_service(timeout_sec=WAIT)
     driver.send(*FRAMES[0], START_NS)
@@ -243,16 +249,16 @@ def test_a_slow_frame_delays_the_next_ones_until_the_mailbox_is_full(
 ):
     """While frame 0 is in the network, frames 1 to 3 arrive: the newest ``waiting_pairs`` wait."""
     node, driver, recorder, _, _ = rig(waiting_pairs=waiting_pairs)
-    step, entered, release = node.odometer.step, threading.Event(), threading.Event()
+    begin, entered, release = node.odometer.begin, threading.Event(), threading.Event()
     stamps = []
 
-    def held_step(*args, **kwargs):  # frame 0 stays in the network until released
+    def held_begin(*args, **kwargs):  # frame 0 stays in the network until released
         entered.set()
         release.wait(WAIT)
         stamps.append(args[3])
-        return step(*args, **kwargs)
+        return begin(*args, **kwargs)
 
-    node.odometer.step = held_step
+    node.odometer.begin = held_begin
     driver.send(*FRAMES[0], START_NS)
     wait_until(entered.is_set, WAIT, "the worker to take frame 0")
     for i in (1, 2, 3):
@@ -476,7 +482,8 @@ def test_a_thousand_malformed_messages_change_nothing(rig):
     later = [START_NS + (1000 + i) * PERIOD_NS for i in range(4)]
     send_and_wait(driver, recorder, range(3, 7), stamps=later)
 
-    assert spinner.alive and not spinner.errors and node._worker.is_alive()
+    assert spinner.alive and not spinner.errors
+    assert all(thread.is_alive() for thread in node._threads)
     odometry = recorder.get("odom")
     assert len(odometry) == 7
     np.testing.assert_allclose(

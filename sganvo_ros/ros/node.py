@@ -2,12 +2,16 @@
 
 Threads: the executor thread runs the subscriptions, decodes and validates each message,
 pairs left and right by stamp (:class:`~sganvo_ros.vo.stereo_sync.StereoPairer`) and drops
-the pair into a mailbox of the newest ``waiting_pairs`` pairs; a worker thread takes the
-oldest of them, runs the :class:`~sganvo_ros.vo.odometer.Odometer` and publishes. So a frame
+the pair into a mailbox of the newest ``waiting_pairs`` pairs. A network thread takes the
+oldest of them and runs the network on it (:meth:`~sganvo_ros.vo.odometer.Odometer.begin`),
+and a worker thread aligns it (:meth:`~sganvo_ros.vo.odometer.Odometer.finish`) and
+publishes, so the network of one pair runs while the pair before it is aligned
+(``pipelined_network``; off, the worker does both, one pair at a time). Either way the
+trajectory is that of :meth:`~sganvo_ros.vo.odometer.Odometer.step` frame by frame. A frame
 that takes longer than the camera's period delays the next one rather than losing it; when
 frames keep arriving faster than the odometer runs, the oldest waiting pair is pushed out
 (counted as ``dropped_busy``), and the output lags the camera by at most ``waiting_pairs``
-frames. A bad message is counted under its
+frames and the two in the threads. A bad message is counted under its
 reason, warned about at most once per ``warn_period`` per reason, and never raises out of
 a callback; a frame whose estimate is not finite is counted as failed and publishes nothing.
 A frame that lost tracking publishes only its odometry: the held pose with a covariance of
@@ -27,6 +31,7 @@ it came from. The tunables (``live`` in :class:`NodeSettings`) can be set at run
 from __future__ import annotations
 
 import os
+import queue
 import re
 import signal
 import sys
@@ -76,6 +81,7 @@ from sganvo_ros.ros.node_status import NodeStatus, diagnostic_status
 from sganvo_ros.ros.transforms import RobotTransforms, Tf2, load_tf2
 from sganvo_ros.stop_signals import StopSignals
 from sganvo_ros.vo.covariance import conjugate_covariance
+from sganvo_ros.vo.network_pass import NetworkPass
 from sganvo_ros.vo.odometer import (
     LOST_VARIANCE,
     FrameFailure,
@@ -141,8 +147,17 @@ class VoNode(Node):
         self._create_interfaces()
         self.add_on_set_parameters_callback(lambda changes: check_change(self.settings, changes))
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._worker = threading.Thread(target=self._work, name="vo_worker", daemon=True)
-        self._worker.start()
+        # pairs the network thread has begun, for the worker: one, so the network runs at
+        # most one pair ahead and a slow alignment backs up into the counted mailbox
+        self._begun: queue.Queue[tuple[_Frame, NetworkPass]] = queue.Queue(maxsize=1)
+        self._threads = [threading.Thread(target=self._work, name="vo_worker", daemon=True)]
+        self._pipelined = s.pipelined_network
+        if self._pipelined:
+            self._threads.append(
+                threading.Thread(target=self._run_network, name="vo_network", daemon=True)
+            )
+        for thread in self._threads:
+            thread.start()
         height, width = self.odometer.network_height, self.odometer.network_width
         self.get_logger().info(
             f"loaded {checkpoint} ({width}x{height}, reset every "
@@ -318,22 +333,57 @@ class VoNode(Node):
         if self._mailbox.put(frame):
             self._status.count("dropped_busy")
 
-    # ---- worker thread ------------------------------------------------------------------
+    # ---- network and worker threads ----------------------------------------------------
 
-    def _work(self) -> None:
+    def _run_network(self) -> None:
+        """Begin each pair of the mailbox and hand it to the worker (``pipelined_network``)."""
         while not self._mailbox.closed:
             frame = self._mailbox.get(timeout=0.2)
             if frame is None:
                 continue
-            try:
-                self._process(frame)
-            except Exception as err:  # noqa: BLE001 - keep the worker alive
-                if not self.context.ok():
-                    return  # shutting down: publishers are gone
-                self._reject("internal_errors", f"{type(err).__name__}: {err}")
+            network_pass = self._kept_alive(self._begin, frame)
+            while network_pass is not None and not self._mailbox.closed:
+                try:
+                    self._begun.put((frame, network_pass), timeout=0.2)
+                    break
+                except queue.Full:
+                    continue
 
-    def _process(self, frame: _Frame) -> None:
+    def _begin(self, frame: _Frame) -> NetworkPass | None:
+        try:
+            return self.odometer.begin(
+                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+            )
+        except OdometerInputError as err:
+            self._reject("bad_calibration", str(err))
+            return None
+
+    def _work(self) -> None:
+        while not self._mailbox.closed:
+            if self._pipelined:
+                try:
+                    frame, network_pass = self._begun.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+            else:
+                frame, network_pass = self._mailbox.get(timeout=0.2), None
+                if frame is None:
+                    continue
+            self._kept_alive(self._process, frame, network_pass)
+
+    def _kept_alive(self, work: Callable, *args: Any) -> Any:
+        """Run ``work``; an exception is counted (``internal_errors``), never kills the thread."""
+        try:
+            return work(*args)
+        except Exception as err:  # noqa: BLE001 - keep the thread alive
+            if self.context.ok():  # else shutting down: publishers are gone
+                self._reject("internal_errors", f"{type(err).__name__}: {err}")
+            return None
+
+    def _process(self, frame: _Frame, network_pass: NetworkPass | None) -> None:
+        """Align (and, unless the network thread did, begin) one pair, and publish it."""
         start = time.perf_counter()
+        network_seconds = 0.0 if network_pass is None else network_pass.seconds
         with self._odometer_lock:
             with self._lock:
                 before_reset = frame.sequence < self._origin
@@ -350,10 +400,12 @@ class VoNode(Node):
                     "resetting odometry"
                 )
                 self._reset_odometry("resets_stamp_backwards", origin=frame.sequence)
+            if network_pass is None:
+                network_pass = self._begin(frame)
+                if network_pass is None:
+                    return
             try:
-                estimate = self.odometer.step(
-                    frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
-                )
+                estimate = self.odometer.finish(network_pass)
             except OdometerInputError as err:
                 self._reject("bad_calibration", str(err))
                 return
@@ -362,7 +414,7 @@ class VoNode(Node):
                 return
             self._publish(frame, estimate)
         # The frame first: a status published in between never counts a loss it cannot show.
-        self._status.processed(time.perf_counter() - start, estimate)
+        self._status.processed(network_seconds + time.perf_counter() - start, estimate)
         if estimate.tracking_lost:
             self._reject(
                 "lost_frames",
@@ -492,7 +544,8 @@ class VoNode(Node):
     def close(self) -> None:
         """Stop the worker and write the trajectory; call before destroy_node."""
         self._mailbox.close()
-        self._worker.join(timeout=10.0)
+        for thread in self._threads:
+            thread.join(timeout=10.0)
         self.write_trajectory()
 
 

@@ -79,6 +79,13 @@ class NodeSettings:
             (1, 100),
         ),
     )
+    pipelined_network: bool = field(
+        default=True,
+        **_doc(
+            "run the network of the next pair in a thread of its own while this one is "
+            "aligned: on two cores a faster camera is kept up with, for the same trajectory"
+        ),
+    )
     qos_reliability: str = field(
         default="best_effort", **_doc("input QoS: best_effort (sensor data) or reliable")
     )

@@ -5,6 +5,11 @@ recorded from ROS equals the one computed offline. It owns the network's recurre
 the previous frame and the pose chain ``T_odom_cam_t = T_odom_cam_{t-1} @ T_prev_cur``
 (float64, so long drives do not accumulate float32 round-off). No ROS import here.
 
+A frame is processed in two halves, ``step = finish(begin(...))``: ``begin`` fits the images
+to the network's size and runs the network, ``finish`` does everything after it. The node
+runs the ``begin`` of the next frame in a thread of its own while the last one is finished,
+for the same trajectory (:mod:`sganvo_ros.vo.network_pass`).
+
 State resets follow the paper's temporal window: every ``N`` frames the ConvLSTM states
 and error images return to zero, but the previous image is kept, so the step across the
 reset is still estimated from the two real frames around it and the trajectory never jumps.
@@ -40,7 +45,10 @@ comes back by itself at the first frame that matches that image again (or after 
 
 from __future__ import annotations
 
+import itertools
 import math
+import threading
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -74,6 +82,7 @@ from sganvo_ros.vo.motion_refinement import (
     refine_motion,
 )
 from sganvo_ros.vo.network_input import InputFit, check_input_fit
+from sganvo_ros.vo.network_pass import FrameInputs, NetworkPass, Recurrence
 from sganvo_ros.vo.stereo_depth import (
     AUTO_BLOCK_MIN_FX_BASELINE_PX,
     AUTO_MATCHER,
@@ -427,15 +436,21 @@ class Odometer:
         self.network_width = int(model.config.width)
         self.min_disparity_px = float(model.config.min_disparity) * self.network_width
         self.max_disparity_px = float(model.config.max_disparity) * self.network_width
-        self.reconfigure(config or OdometerConfig())
+        self._identities = itertools.count()  # names recurrences (vo/network_pass.py)
+        self._recurrence_lock = threading.Lock()  # begin() and finish() in two threads
         self.reset()
+        self.reconfigure(config or OdometerConfig())
 
     def reconfigure(self, config: OdometerConfig) -> None:
         """Use ``config`` from the next frame on; the pose chain and recurrent state go on.
 
-        The node calls it between frames when a live parameter changes.
+        The node calls it between frames when a live parameter changes. A frame already
+        begun (:meth:`begin`) is redone under the new config when it is finished.
         """
         self.config = config
+        with self._recurrence_lock:
+            self._kept = replace(self._kept, identity=next(self._identities))
+            self._head = self._kept
         window = int(self.model.config.window)
         self.reset_every = window if config.reset_every == -1 else config.reset_every
         self.refinement = config.refinement()
@@ -450,23 +465,26 @@ class Odometer:
 
     def reset(self) -> None:
         """Forget everything: hidden states, previous frame, pose, covariance and stamps."""
-        self._state = self.model.initial_state(1, device=self.device, dtype=torch.float32)
+        state = self.model.initial_state(1, device=self.device, dtype=torch.float32)
+        with self._recurrence_lock:
+            # the recurrence of the last kept frame, and the one the next begin() continues
+            self._kept = Recurrence(state, 0, None, next(self._identities))
+            self._head = self._kept
         self._pose = np.eye(4)
         self._network_pose = np.eye(4)
         self._pose_covariance = np.zeros((6, 6))
-        self._frames_in_window = 0
         self._last_motion: torch.Tensor | None = None  # the last tracked frame's t_prev_cur
         self._previous_view: torch.Tensor | None = None  # its image as the alignment saw it
         self._previous_depth: torch.Tensor | None = None  # and the depth it was aligned under
         self._keyframe: Keyframe | None = None  # what the next frame is aligned against
         self._slow_motion = False  # the last frames moved under the keyframe's flow limit
-        self._last_stamp_ns: int | None = None
         self._index = 0
         self.failed_frames = 0
 
     @property
     def last_stamp_ns(self) -> int | None:
-        return self._last_stamp_ns
+        """The stamp of the last kept frame (None: none since ``reset()``)."""
+        return self._kept.stamp_ns
 
     def step(
         self,
@@ -485,22 +503,94 @@ class Odometer:
         or the refinement gives a non-finite result. A lost frame (``lost_reason``) holds
         the pose and leaves the odometer as it was (see the module doc).
         """
-        self._check_inputs(left, right, intrinsics, stamp_ns, baseline)
-        fit = self._fit(left)  # the only place images and K are brought to the network size
-        k_net = self._k_tensor(fit.intrinsics(intrinsics))
-        left_small = fit.image(left)
-        right_small = None if right is None else fit.image(right)
+        return self.finish(self.begin(left, right, intrinsics, stamp_ns, baseline))
+
+    def begin(
+        self,
+        left: np.ndarray,
+        right: np.ndarray | None,
+        intrinsics: np.ndarray,
+        stamp_ns: int,
+        baseline: float | None = None,
+    ) -> NetworkPass:
+        """Run the network on a frame, the first half of :meth:`step`; :meth:`finish` aligns it.
+
+        It continues the recurrence as if every frame begun before it will be kept, so it
+        may run in another thread while the frame before it is finished (frames are
+        finished in the order they were begun); a guess that turns out wrong is redone
+        when the frame is finished (:mod:`sganvo_ros.vo.network_pass`). Raises
+        :class:`OdometerInputError` for a malformed frame.
+        """
+        self._check_inputs(left, right, intrinsics, baseline)
+        inputs = FrameInputs(left, right, intrinsics, stamp_ns, baseline)
+        with self._recurrence_lock:
+            head = self._head
+        network_pass = self._network_pass(inputs, head)
+        with self._recurrence_lock:
+            if self._head is head:  # no finish() rewound it meanwhile
+                self._head = network_pass.recurrence(next(self._identities))
+                network_pass.identity = self._head.identity
+        return network_pass
+
+    def _network_pass(self, inputs: FrameInputs, recurrence: Recurrence) -> NetworkPass:
+        """Fit the frame to the network's size and run the network after ``recurrence``."""
+        start = time.perf_counter()
+        fit = self._fit(inputs.left)  # the only place images and K are brought to that size
+        k_net = self._k_tensor(fit.intrinsics(inputs.intrinsics))
+        left_small = fit.image(inputs.left)
+        right_small = None if inputs.right is None else fit.image(inputs.right)
         left_t = self._to_tensor(left_small)
         right_t = None if right_small is None else self._to_tensor(right_small)
-        base = self.config.default_baseline if baseline is None else float(baseline)
-        hidden_reset = self.reset_every > 0 and self._frames_in_window == self.reset_every
-        state_in = self.model.reset_hidden(self._state) if hidden_reset else self._state
-        first = self._last_stamp_ns is None
+        base = self.config.default_baseline if inputs.baseline is None else float(inputs.baseline)
+        frames = recurrence.frames_in_window
+        hidden_reset = self.reset_every > 0 and frames == self.reset_every
+        state = recurrence.state
         with torch.inference_mode():
             baseline_t = torch.tensor([base], dtype=torch.float32, device=self.device)
-            out, state = self.model.step(
-                left_t, state_in, k_net[None], baseline_t, finest_only=True
+            output, state = self.model.step(
+                left_t,
+                self.model.reset_hidden(state) if hidden_reset else state,
+                k_net[None],
+                baseline_t,
+                finest_only=True,
             )
+        return NetworkPass(
+            inputs=inputs,
+            after=recurrence.identity,
+            fit=fit,
+            k_net=k_net,
+            left_small=left_small,
+            right_small=right_small,
+            left_t=left_t,
+            right_t=right_t,
+            baseline=base,
+            hidden_reset=hidden_reset,
+            first=recurrence.stamp_ns is None,
+            output=output,
+            state=state,
+            frames_in_window=1 if hidden_reset else frames + 1,
+            seconds=time.perf_counter() - start,
+        )
+
+    def finish(self, network_pass: NetworkPass) -> OdometryEstimate:
+        """Align a frame :meth:`begin` ran the network on, the second half of :meth:`step`.
+
+        Frames are finished in the order they were begun. The frame's stamp must follow
+        the last kept frame's (:class:`OdometerInputError` otherwise).
+        """
+        inputs = network_pass.inputs
+        left, right, intrinsics = inputs.left, inputs.right, inputs.intrinsics
+        stamp_ns = inputs.stamp_ns
+        self._check_stamp(stamp_ns)
+        if network_pass.after != self._kept.identity:
+            # it continued a frame that was not kept, or a reset came in between
+            network_pass = self._network_pass(inputs, self._kept)
+        fit, k_net, base = network_pass.fit, network_pass.k_net, network_pass.baseline
+        left_small, right_small = network_pass.left_small, network_pass.right_small
+        left_t, right_t = network_pass.left_t, network_pass.right_t
+        hidden_reset, first = network_pass.hidden_reset, network_pass.first
+        out = network_pass.output
+        with torch.inference_mode():
             disparity, depth, measured, measured_px = out.disparities[0], out.depth, None, None
             view = self._wider_view(fit, left, right, intrinsics) or AlignmentView(
                 left_small, right_small, left_t, k_net, 1.0
@@ -524,12 +614,19 @@ class Odometer:
         self._check_finite(stamp_ns, motion, out.t_prev_cur[0], depth, out.depth)
         lost_reason = self._lost_reason(residual, refinement)
         held = first or lost_reason is not None  # no motion enters the pose chains
+        previous_stamp_ns = self._kept.stamp_ns
+        with self._recurrence_lock:
+            identity = network_pass.identity  # None for a pass redone here
+            if lost_reason is None:
+                self._kept = network_pass.recurrence(
+                    next(self._identities) if identity is None else identity
+                )
+            if identity is None or lost_reason is not None:
+                self._head = self._kept  # the next begin() continues the kept frame
         if lost_reason is None:
-            self._state = state.detach()
             self._previous_view = view.image
             self._previous_depth = alignment_depth
             self._last_motion = None if first else motion.float()
-            self._frames_in_window = 1 if hidden_reset else self._frames_in_window + 1
         t_prev_cur = np.eye(4) if held else _rigid_float64(motion)
         network_t_prev_cur = np.eye(4) if held else _rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
@@ -564,9 +661,7 @@ class Odometer:
         self._pose = self._pose @ t_prev_cur
         if lost_reason is None:
             self._follow_keyframe(view, t_key_cur, alignment_depth)
-        dt_s = None if first else (stamp_ns - self._last_stamp_ns) * 1e-9
-        if lost_reason is None:
-            self._last_stamp_ns = int(stamp_ns)
+        dt_s = None if first else (stamp_ns - previous_stamp_ns) * 1e-9
         estimate = OdometryEstimate(
             index=self._index,
             stamp_ns=int(stamp_ns),
@@ -873,7 +968,7 @@ class Odometer:
             step_terms,
         )
 
-    def _check_inputs(self, left, right, intrinsics, stamp_ns, baseline) -> None:
+    def _check_inputs(self, left, right, intrinsics, baseline) -> None:
         for name, image in (("left", left), ("right", right)):
             if image is None and name == "right":
                 continue
@@ -893,9 +988,12 @@ class Odometer:
             raise OdometerInputError(f"intrinsics must be a finite 3x3 K with fx, fy > 0: {k}")
         if baseline is not None and not (math.isfinite(baseline) and baseline > 0):
             raise OdometerInputError(f"baseline must be a positive number of metres: {baseline}")
-        if self._last_stamp_ns is not None and stamp_ns <= self._last_stamp_ns:
+
+    def _check_stamp(self, stamp_ns: int) -> None:
+        last = self._kept.stamp_ns
+        if last is not None and stamp_ns <= last:
             raise OdometerInputError(
-                f"stamp {stamp_ns} ns does not follow the previous {self._last_stamp_ns} ns; "
+                f"stamp {stamp_ns} ns does not follow the previous {last} ns; "
                 "call reset() to start a new sequence"
             )
 

@@ -1,0 +1,91 @@
+"""One frame's network step, taken ahead of its alignment, and the recurrence it continues.
+
+Why: the network is about two thirds of a frame's time, and its recurrence (the ConvLSTM
+states, the error images and the previous image) depends on the images alone, never on the
+alignment. So on two cores the network of frame ``t+1`` can run while frame ``t`` is
+aligned (``vo_node``'s ``pipelined_network``), and a camera faster than one frame's whole
+time is still kept up with.
+
+One thing of the alignment does reach the recurrence: a frame that loses tracking is not
+kept (:mod:`sganvo_ros.vo.odometer`), so the next frame must continue the recurrence of
+the last kept one. A pass is therefore begun on the recurrence as if every frame begun
+before it will be kept, and it names the recurrence it continued (``after``). When its
+alignment is finished the odometer compares that with the recurrence actually kept; where
+they differ (a lost or failed frame, a dropped one, a reset or a reconfiguration between
+them) the network step is redone on the kept one. A pipelined odometer therefore gives
+the same trajectory as one stepped frame by frame, to the bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from sganvo_ros.model.sganvo import SGANVOState, StepOutput
+from sganvo_ros.vo.network_input import InputFit
+
+
+@dataclass(frozen=True)
+class Recurrence:
+    """Where the network's recurrence stands after some frame.
+
+    ``frames_in_window``: frames since the reset policy last zeroed the state;
+    ``stamp_ns``: that frame's stamp (None: no frame since ``reset()``); ``identity``: names
+    this recurrence, so a pass knows whether it continued the one that was kept.
+    """
+
+    state: SGANVOState
+    frames_in_window: int
+    stamp_ns: int | None
+    identity: int
+
+
+@dataclass(frozen=True)
+class FrameInputs:
+    """A frame as :meth:`~sganvo_ros.vo.odometer.Odometer.step` takes it."""
+
+    left: np.ndarray
+    right: np.ndarray | None
+    intrinsics: np.ndarray
+    stamp_ns: int
+    baseline: float | None
+
+
+@dataclass
+class NetworkPass:
+    """A frame's network step and what the alignment needs of it.
+
+    ``fit``: how the input reached the network's size; ``k_net``: the intrinsics there;
+    ``left_small``/``right_small`` and ``left_t``/``right_t``: the fitted images, as arrays
+    and as the network's tensors; ``baseline``: the one used, in metres; ``hidden_reset``: the
+    reset policy zeroed the state before this frame; ``first``: no frame came before it
+    since ``reset()``; ``after``: the identity of the recurrence it continued; ``seconds``:
+    how long the step took.
+    """
+
+    inputs: FrameInputs
+    after: int
+    fit: InputFit
+    k_net: torch.Tensor
+    left_small: np.ndarray
+    right_small: np.ndarray | None
+    left_t: torch.Tensor
+    right_t: torch.Tensor | None
+    baseline: float
+    hidden_reset: bool
+    first: bool
+    output: StepOutput
+    state: SGANVOState
+    frames_in_window: int  # after this frame, if it is kept
+    seconds: float
+    # the identity of the recurrence after this frame, once begin() made it the head; None
+    # when a finish() rewound the head while this pass ran, so it can never be kept as is
+    identity: int | None = None
+
+    def recurrence(self, identity: int) -> Recurrence:
+        """Return the recurrence after this frame, were it kept."""
+        return Recurrence(
+            self.state.detach(), self.frames_in_window, int(self.inputs.stamp_ns), identity
+        )
