@@ -29,8 +29,10 @@
                               # losing it. A full mailbox drops the oldest (dropped_busy);
                               # 1 = only the newest, the least latency, a loss per slow frame
     pipelined_network: true   # run the network of the next pair in a thread of its own while
-                              # this one is aligned: on two cores a faster camera is kept up
-                              # with, for the same trajectory (false: one pair at a time)
+                              # this one is aligned, and each pair's stereo matching beside its
+                              # network: on two cores a faster camera is kept up with and each
+                              # frame is done sooner, for the same trajectory (false: one pair
+                              # at a time, one thread)
     qos_reliability: "best_effort"  # input QoS: best_effort (sensor data, default) or reliable
     qos_depth: 5              # [1, 1000] input QoS history depth
     # Without CameraInfo the node parks the newest pair and waits, unless these are set [live]:

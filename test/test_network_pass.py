@@ -1,9 +1,11 @@
-"""The network of frame t+1 begun while frame t is aligned gives the frame-by-frame odometer."""
+"""Pipelined frames equal frame-by-frame ones, the stereo matching beside the network too."""
 
 import queue
 import threading
+from dataclasses import replace
 
 import numpy as np
+import pytest
 from vo_testkit import BASELINE, INTRINSICS, PERIOD_NS, START_NS, texture_frames, tiny_model
 
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
@@ -46,12 +48,23 @@ def _pipelined(odometer: Odometer, indices) -> list:
     return [*estimates, odometer.finish(waiting)]
 
 
-def test_pipelined_frames_equal_stepped_ones_through_a_lost_frame_and_state_resets():
+@pytest.mark.parametrize("stereo_beside_network", [False, True])
+def test_pipelined_frames_equal_stepped_ones_through_a_lost_frame_and_state_resets(
+    stereo_beside_network,
+):
     indices = range(len(FRAMES))
     expected = _stepped(indices)
     assert expected[LOST_AT].tracking_lost and not expected[LOST_AT + 1].tracking_lost
     assert any(e.hidden_reset for e in expected)
-    _same(_pipelined(Odometer(tiny_model(), CONFIG), indices), expected)
+    config = replace(CONFIG, stereo_beside_network=stereo_beside_network)
+    _same(_pipelined(Odometer(tiny_model(), config), indices), expected)
+
+
+def test_matching_beside_the_network_gives_the_one_thread_odometer():
+    beside = replace(CONFIG, stereo_beside_network=True)
+    odometer = Odometer(tiny_model(), beside)
+    _same([odometer.step(*_frame(i)) for i in range(len(FRAMES))], _stepped(range(len(FRAMES))))
+    assert odometer._stereo_executor is not None  # the match was made in its thread
 
 
 def test_a_frame_begun_and_never_finished_is_as_if_it_never_came():

@@ -136,6 +136,7 @@ def test_outputs_carry_the_left_stamp_and_match_the_offline_odometer(
         trajectory_file=str(tmp_path / "trajectory.txt"), pipelined_network=pipelined_network
     )
     assert len(node._threads) == (2 if pipelined_network else 1)
+    assert node.odometer.config.stereo_beside_network is pipelined_network
     send_and_wait(driver, recorder, range(5))
     wait_until(lambda: recorder.count("depth_info") >= 5, WAIT, "depth camera_info")
     odometry = recorder.get("odom")

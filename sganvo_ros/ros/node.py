@@ -5,8 +5,9 @@ pairs left and right by stamp (:class:`~sganvo_ros.vo.stereo_sync.StereoPairer`)
 the pair into a mailbox of the newest ``waiting_pairs`` pairs. A network thread takes the
 oldest of them and runs the network on it (:meth:`~sganvo_ros.vo.odometer.Odometer.begin`),
 and a worker thread aligns it (:meth:`~sganvo_ros.vo.odometer.Odometer.finish`) and
-publishes, so the network of one pair runs while the pair before it is aligned
-(``pipelined_network``; off, the worker does both, one pair at a time). Either way the
+publishes, so the network of one pair runs while the pair before it is aligned, and the
+pair's stereo matching runs in a thread beside its network (``pipelined_network``; off, the
+worker does both, one pair at a time, on one thread). Either way the
 trajectory is that of :meth:`~sganvo_ros.vo.odometer.Odometer.step` frame by frame. A frame
 that takes longer than the camera's period delays the next one rather than losing it; when
 frames keep arriving faster than the odometer runs, the oldest waiting pair is pushed out

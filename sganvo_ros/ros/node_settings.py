@@ -83,7 +83,8 @@ class NodeSettings:
         default=True,
         **_doc(
             "run the network of the next pair in a thread of its own while this one is "
-            "aligned: on two cores a faster camera is kept up with, for the same trajectory"
+            "aligned, and each pair's stereo matching beside its network: on two cores a "
+            "faster camera is kept up with, for the same trajectory"
         ),
     )
     qos_reliability: str = field(
@@ -442,6 +443,7 @@ class NodeSettings:
             stereo_matcher=self.stereo_matcher,
             stereo_subpixel_iterations=self.stereo_subpixel_iterations,
             stereo_prior_noise=self.stereo_prior_noise,
+            stereo_beside_network=self.pipelined_network,
             try_last_motion=self.try_last_motion,
             refine_on_measured=self.refine_on_measured,
             alignment_directions=self.alignment_directions,

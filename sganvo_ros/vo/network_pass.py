@@ -14,17 +14,29 @@ alignment is finished the odometer compares that with the recurrence actually ke
 they differ (a lost or failed frame, a dropped one, a reset or a reconfiguration between
 them) the network step is redone on the kept one. A pipelined odometer therefore gives
 the same trajectory as one stepped frame by frame, to the bit.
+
+The stereo matching of a frame needs its fitted images alone, so a pass also carries that
+match, made in a thread of its own while the network runs (``stereo_beside_network``).
 """
 
 from __future__ import annotations
 
+from concurrent.futures import Future
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import torch
 
 from sganvo_ros.model.sganvo import SGANVOState, StepOutput
+from sganvo_ros.vo.alignment_view import AlignmentView
 from sganvo_ros.vo.network_input import InputFit
+
+
+class StereoResult(Protocol):
+    """A stereo match, made already or in the matcher's thread: ``result()`` waits for it."""
+
+    def result(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -57,20 +69,21 @@ class FrameInputs:
 class NetworkPass:
     """A frame's network step and what the alignment needs of it.
 
-    ``fit``: how the input reached the network's size; ``k_net``: the intrinsics there;
-    ``left_small``/``right_small`` and ``left_t``/``right_t``: the fitted images, as arrays
-    and as the network's tensors; ``baseline``: the one used, in metres; ``hidden_reset``: the
-    reset policy zeroed the state before this frame; ``first``: no frame came before it
-    since ``reset()``; ``after``: the identity of the recurrence it continued; ``seconds``:
-    how long the step took.
+    ``fit``: how the input reached the network's size; ``view``: what the stereo matching
+    and the alignment see; ``stereo``: its match (None without stereo), made beside the
+    network with ``stereo_beside_network``; ``k_net``: the network input's intrinsics;
+    ``left_t``/``right_t``: the fitted images as the network's tensors; ``baseline``: the
+    one used, in metres; ``hidden_reset``: the reset policy zeroed the state before this
+    frame; ``first``: no frame came before it since ``reset()``; ``after``: the identity of
+    the recurrence it continued; ``seconds``: how long the step took.
     """
 
     inputs: FrameInputs
     after: int
     fit: InputFit
+    view: AlignmentView
+    stereo: Future | StereoResult | None
     k_net: torch.Tensor
-    left_small: np.ndarray
-    right_small: np.ndarray | None
     left_t: torch.Tensor
     right_t: torch.Tensor | None
     baseline: float

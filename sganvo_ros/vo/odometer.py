@@ -49,6 +49,7 @@ import itertools
 import math
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -198,6 +199,9 @@ class OdometerConfig:
     itself, against which each match is averaged in the depth returned (0 = the matches as
     measured; :func:`~sganvo_ros.vo.stereo_depth.fuse_with_network`). The alignment aligns
     under the matches alone, so it changes the depth image, not the motion.
+    ``stereo_beside_network``: match the pair in a thread of its own while the network runs
+    (a second core: the frame is done sooner by the matcher's time, for the same result;
+    off, the default, keeps the odometer on one thread, as the benchmarks time it).
 
     Lost tracking (``inf`` turns a test off): ``lost_stereo_residual`` and
     ``lost_photometric_residual`` bound the mean absolute stereo and temporal residuals
@@ -222,6 +226,7 @@ class OdometerConfig:
     stereo_matcher: str = AUTO_MATCHER
     stereo_subpixel_iterations: int = 1
     stereo_prior_noise: float = 0.15
+    stereo_beside_network: bool = False
     input_fit: str = "crop"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
@@ -236,7 +241,9 @@ class OdometerConfig:
     lost_cost_growth: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("stereo_depth", "try_last_motion", "refine_on_measured"):
+        for name in (
+            "stereo_depth", "try_last_motion", "refine_on_measured", "stereo_beside_network"
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.reset_every < -1:
@@ -424,6 +431,16 @@ def _starts_without_a_last_motion(start: torch.Tensor) -> list[torch.Tensor]:
     return [torch.eye(4, dtype=start.dtype, device=start.device), torch.linalg.inv(start)]
 
 
+class _Done:
+    """A stereo match made at once, read as a future's (``stereo_beside_network`` off)."""
+
+    def __init__(self, measure, *images: np.ndarray) -> None:
+        self._result = measure(*images)
+
+    def result(self) -> np.ndarray:
+        return self._result
+
+
 class Odometer:
     """Stateful SGANVO inference over one image stream (batch of one)."""
 
@@ -437,6 +454,7 @@ class Odometer:
         self.min_disparity_px = float(model.config.min_disparity) * self.network_width
         self.max_disparity_px = float(model.config.max_disparity) * self.network_width
         self._identities = itertools.count()  # names recurrences (vo/network_pass.py)
+        self._stereo_executor: ThreadPoolExecutor | None = None
         self._recurrence_lock = threading.Lock()  # begin() and finish() in two threads
         self.reset()
         self.reconfigure(config or OdometerConfig())
@@ -542,6 +560,16 @@ class Odometer:
         left_t = self._to_tensor(left_small)
         right_t = None if right_small is None else self._to_tensor(right_small)
         base = self.config.default_baseline if inputs.baseline is None else float(inputs.baseline)
+        view = self._wider_view(fit, inputs.left, inputs.right, inputs.intrinsics) or (
+            AlignmentView(left_small, right_small, left_t, k_net, 1.0)
+        )
+        stereo = None
+        if right_small is not None and self.config.stereo_depth:
+            fusion = self._prepare_stereo_fusion(float(k_net[0, 0]) * base, view.scale)
+            if self.config.stereo_beside_network:
+                stereo = self._stereo_thread().submit(fusion.measure, view.left, view.right)
+            else:
+                stereo = _Done(fusion.measure, view.left, view.right)
         frames = recurrence.frames_in_window
         hidden_reset = self.reset_every > 0 and frames == self.reset_every
         state = recurrence.state
@@ -558,9 +586,9 @@ class Odometer:
             inputs=inputs,
             after=recurrence.identity,
             fit=fit,
+            view=view,
+            stereo=stereo,
             k_net=k_net,
-            left_small=left_small,
-            right_small=right_small,
             left_t=left_t,
             right_t=right_t,
             baseline=base,
@@ -579,26 +607,21 @@ class Odometer:
         the last kept frame's (:class:`OdometerInputError` otherwise).
         """
         inputs = network_pass.inputs
-        left, right, intrinsics = inputs.left, inputs.right, inputs.intrinsics
         stamp_ns = inputs.stamp_ns
         self._check_stamp(stamp_ns)
         if network_pass.after != self._kept.identity:
             # it continued a frame that was not kept, or a reset came in between
             network_pass = self._network_pass(inputs, self._kept)
         fit, k_net, base = network_pass.fit, network_pass.k_net, network_pass.baseline
-        left_small, right_small = network_pass.left_small, network_pass.right_small
         left_t, right_t = network_pass.left_t, network_pass.right_t
         hidden_reset, first = network_pass.hidden_reset, network_pass.first
         out = network_pass.output
         with torch.inference_mode():
             disparity, depth, measured, measured_px = out.disparities[0], out.depth, None, None
-            view = self._wider_view(fit, left, right, intrinsics) or AlignmentView(
-                left_small, right_small, left_t, k_net, 1.0
-            )
+            view = network_pass.view
             fx_baseline = float(view.intrinsics[0, 0]) * base  # the aligned view's px m
-            if right_small is not None and self.config.stereo_depth:
-                self._prepare_stereo_fusion(float(k_net[0, 0]) * base, view.scale)
-                measured_px = self.stereo_fusion.measure(view.left, view.right)
+            if network_pass.stereo is not None:
+                measured_px = network_pass.stereo.result()
                 measured = float(np.isfinite(measured_px).mean())
                 disparity = self._fuse_stereo(measured_px, disparity)
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
@@ -717,13 +740,20 @@ class Odometer:
             f"frame at {stamp_ns} ns gave a non-finite motion or depth; holding the last pose"
         )
 
-    def _prepare_stereo_fusion(self, fx_baseline_px: float, scale: float) -> None:
+    def _prepare_stereo_fusion(self, fx_baseline_px: float, scale: float) -> StereoDepthFusion:
         """Build the matcher the config names for this rig and alignment width, once."""
         config = self.config.stereo(fx_baseline_px)
         search_px = self.max_disparity_px * scale
         fusion = self.stereo_fusion
         if fusion is None or fusion.config != config or fusion.max_disparity_px != search_px:
-            self.stereo_fusion = StereoDepthFusion(search_px, config)
+            fusion = self.stereo_fusion = StereoDepthFusion(search_px, config)
+        return fusion
+
+    def _stereo_thread(self) -> ThreadPoolExecutor:
+        """Return the one thread ``stereo_beside_network`` matches in, frames in order."""
+        if self._stereo_executor is None:
+            self._stereo_executor = ThreadPoolExecutor(1, thread_name_prefix="vo_stereo")
+        return self._stereo_executor
 
     def _fuse_stereo(self, measured_px: np.ndarray, disparity: torch.Tensor) -> torch.Tensor:
         """Return the network's disparity corrected by the measurement (at the view's size).
