@@ -84,6 +84,15 @@
                               # network's disparity. Far points of a narrow pair then lean on
                               # the network; 0 = the matches as measured. The motion aligns
                               # under the matches alone and does not change
+    ground_floor: true        # [live] below the horizon of the ground fitted to the stereo
+                              # matches, hold the depth image at or before the ground where
+                              # the match cannot be trusted: unmatched pixels and matches in
+                              # textureless patches (a road or floor a narrow pair barely
+                              # matches). Textured matches beyond it (a kerb down) keep theirs;
+                              # the motion does not change (docs/odometer_accuracy.md)
+    ground_floor_texture: 2.0 # [live, 0..255] the rms horizontal gradient (grey levels a px)
+                              # under which a match does not count against the floor; 0 =
+                              # unmatched pixels only
     try_last_motion: true     # [live] the refinement may start from the last frame's motion
                               # where it explains the images better than the network's
     refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under

@@ -19,7 +19,9 @@ from vo_testkit import (
 )
 
 from sganvo_ros.data import open_stereo_source
+from sganvo_ros.data.camera_rig import make_rig
 from sganvo_ros.data.kitti import KittiSequence
+from sganvo_ros.data.synth import synthesize
 from sganvo_ros.vo.covariance import compose_covariance
 from sganvo_ros.vo.network_input import cropped
 from sganvo_ros.vo.odometer import (
@@ -220,6 +222,34 @@ def test_stereo_depth_fusion_brings_the_depth_to_the_rendered_truth(tmp_path):
     # whose scaled depth errs by about 15 %, and this one errs far more
     dense = OdometerConfig(stereo_depth=True, stereo_matcher="semi-global", stereo_prior_noise=0.0)
     assert abs_rel(dense) < 0.5 * abs_rel(OdometerConfig(stereo_depth=False))
+
+
+def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(tmp_path):
+    """A D435-like rig 0.3 m over a rendered road: the floor moves untrusted pixels nearer.
+
+    Only the depth image changes: the alignment runs under the matches as measured.
+    """
+    synthesize(tmp_path, "00", 4, seed=71, profile="random", rig=make_rig("realsense_d435"))
+    frames = list(KittiSequence(tmp_path, "00").frames())
+
+    def run(config):
+        odometer = Odometer(tiny_model(), config)
+        return [
+            odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in frames
+        ]
+
+    floored, unfloored = run(OdometerConfig()), run(OdometerConfig(ground_floor=False))
+    for on, off in zip(floored, unfloored, strict=True):
+        np.testing.assert_array_equal(on.t_odom_cam, off.t_odom_cam)
+        assert np.all(on.depth <= off.depth * (1 + 1e-6))  # held before the ground, never beyond
+        nearer = on.depth < 0.99 * off.depth
+        assert 0.05 < nearer.mean() < 0.9
+        assert not nearer[: on.depth.shape[0] // 2].any()  # nothing above the horizon row
+
+
+def test_the_ground_floor_texture_is_checked():
+    with pytest.raises(ValueError, match="ground_floor_texture must be"):
+        OdometerConfig(ground_floor_texture=-1.0)
 
 
 def test_pose_covariance_composes_the_step_covariances_along_the_chain():

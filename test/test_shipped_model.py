@@ -258,6 +258,31 @@ def test_the_depth_through_a_narrow_pair_leans_on_the_network_where_matches_are_
             depth.images.append(evaluate_depth_map(truth, estimate.depth, depth.config))
         return depth.metrics()["abs_rel"]
 
-    averaged = abs_rel(OdometerConfig())
-    as_measured = abs_rel(OdometerConfig(stereo_prior_noise=0.0))
+    # without the ground floor, which holds many of the same pixels (the test below)
+    averaged = abs_rel(OdometerConfig(ground_floor=False))
+    as_measured = abs_rel(OdometerConfig(stereo_prior_noise=0.0, ground_floor=False))
     assert averaged < 0.9 * as_measured, (averaged, as_measured)
+
+
+def test_the_depth_through_a_narrow_low_pair_is_held_before_the_ground(tmp_path) -> None:
+    """A D435-like pair 0.3 m over the road: its textureless asphalt barely matches.
+
+    The ground floor (``vo/ground_floor.py``) must bring the depth image under issue 15's
+    Abs Rel of 0.2, and well under the depth without it (on this drive 0.126 against 0.267).
+    """
+    synthesize(tmp_path, "00", 20, seed=5231, profile="random", rig=make_rig("realsense_d435"))
+    drive = KittiSequence(tmp_path, "00")
+
+    def abs_rel(config: OdometerConfig) -> float:
+        odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=config)
+        depth = DepthEvaluation(DepthEvalConfig())
+        for position, frame in enumerate(drive.frames()):
+            estimate = odometer.step(
+                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+            )
+            truth = cropped(drive.depth(position), estimate.input_crop)
+            depth.images.append(evaluate_depth_map(truth, estimate.depth, depth.config))
+        return depth.metrics()["abs_rel"]
+
+    floored, unfloored = abs_rel(OdometerConfig()), abs_rel(OdometerConfig(ground_floor=False))
+    assert floored < 0.2 and floored < 0.75 * unfloored, (floored, unfloored)

@@ -232,6 +232,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the network's depth alone, without the odometer's stereo depth fusion",
     )
     parser.add_argument(
+        "--no-ground-floor",
+        action="store_true",
+        help="the depth image without the ground floor (where matches cannot be trusted, "
+        "nothing beyond the ground fitted to them); the motion is the same",
+    )
+    parser.add_argument(
         "--depth-every",
         type=int_in_range(1),
         default=1,
@@ -284,6 +290,7 @@ def run(args: argparse.Namespace) -> int:
         OdometerConfig(
             reset_every=args.reset_every,
             stereo_depth=not args.no_stereo_depth,
+            ground_floor=not args.no_ground_floor,
             align_width=args.align_width,
             **refinement,
         ),

@@ -170,6 +170,23 @@ class NodeSettings:
             live=True,
         ),
     )
+    ground_floor: bool = field(
+        default=True,
+        **_doc(
+            "hold the depth image at or before the ground fitted to the matches, where the "
+            "match cannot be trusted (unmatched or textureless)",
+            live=True,
+        ),
+    )
+    ground_floor_texture: float = field(
+        default=2.0,
+        **_doc(
+            "rms horizontal gradient (grey levels a px) under which a match does not count "
+            "against the ground floor; 0 = unmatched pixels only",
+            (0.0, 255.0),
+            live=True,
+        ),
+    )
     try_last_motion: bool = field(
         default=True,
         **_doc("the refinement may start from the last frame's motion (sharp turns)", live=True),
@@ -443,6 +460,8 @@ class NodeSettings:
             stereo_matcher=self.stereo_matcher,
             stereo_subpixel_iterations=self.stereo_subpixel_iterations,
             stereo_prior_noise=self.stereo_prior_noise,
+            ground_floor=self.ground_floor,
+            ground_floor_texture=self.ground_floor_texture,
             stereo_beside_network=self.pipelined_network,
             try_last_motion=self.try_last_motion,
             refine_on_measured=self.refine_on_measured,

@@ -75,6 +75,7 @@ from sganvo_ros.vo.covariance import (
     compose_covariance,
     disparity_noise_gain,
 )
+from sganvo_ros.vo.ground_floor import fit_ground_plane, floor_at_ground
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
 from sganvo_ros.vo.motion_refinement import (
     MAX_BLUR_PX,
@@ -199,9 +200,14 @@ class OdometerConfig:
     itself, against which each match is averaged in the depth returned (0 = the matches as
     measured; :func:`~sganvo_ros.vo.stereo_depth.fuse_with_network`). The alignment aligns
     under the matches alone, so it changes the depth image, not the motion.
-    ``stereo_beside_network``: match the pair in a thread of its own while the network runs
-    (a second core: the frame is done sooner by the matcher's time, for the same result;
-    off, the default, keeps the odometer on one thread, as the benchmarks time it).
+    ``ground_floor``: below the horizon of the ground fitted to the matches, hold the depth
+    image at or before the ground wherever the match cannot be trusted: unmatched pixels and
+    matches in a texture (rms horizontal gradient, grey levels a px) under
+    ``ground_floor_texture`` (0 = unmatched pixels only); :mod:`sganvo_ros.vo.ground_floor`.
+    It too changes the depth image, not the motion. ``stereo_beside_network``: match the
+    pair in a thread of its own while the network runs (a second core: the frame is done
+    sooner by the matcher's time, for the same result; off, the default, keeps the odometer
+    on one thread, as the benchmarks time it).
 
     Lost tracking (``inf`` turns a test off): ``lost_stereo_residual`` and
     ``lost_photometric_residual`` bound the mean absolute stereo and temporal residuals
@@ -226,6 +232,8 @@ class OdometerConfig:
     stereo_matcher: str = AUTO_MATCHER
     stereo_subpixel_iterations: int = 1
     stereo_prior_noise: float = 0.15
+    ground_floor: bool = True
+    ground_floor_texture: float = 2.0
     stereo_beside_network: bool = False
     input_fit: str = "crop"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
@@ -242,7 +250,11 @@ class OdometerConfig:
 
     def __post_init__(self) -> None:
         for name in (
-            "stereo_depth", "try_last_motion", "refine_on_measured", "stereo_beside_network"
+            "stereo_depth",
+            "try_last_motion",
+            "refine_on_measured",
+            "stereo_beside_network",
+            "ground_floor",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
@@ -266,6 +278,11 @@ class OdometerConfig:
             )
         if not isinstance(self.align_width, int) or self.align_width < 0:
             raise ValueError(f"align_width must be 0 or a width in px, got {self.align_width!r}")
+        if not (math.isfinite(self.ground_floor_texture) and self.ground_floor_texture >= 0):
+            raise ValueError(
+                "ground_floor_texture must be 0 (unmatched pixels only) or a gradient in grey "
+                f"levels a px, got {self.ground_floor_texture!r}"
+            )
         if self.alignment_directions not in ALIGNMENT_DIRECTIONS:
             raise ValueError(
                 f"alignment_directions must be one of {ALIGNMENT_DIRECTIONS}, got "
@@ -623,7 +640,7 @@ class Odometer:
             if network_pass.stereo is not None:
                 measured_px = network_pass.stereo.result()
                 measured = float(np.isfinite(measured_px).mean())
-                disparity = self._fuse_stereo(measured_px, disparity)
+                disparity = self._fuse_stereo(measured_px, disparity, left_t, k_net, base)
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
                 depth = disparity_to_depth(disparity * self.network_width, fx, base)
             residual = None if right_t is None else stereo_residual(left_t, right_t, disparity)
@@ -755,16 +772,32 @@ class Odometer:
             self._stereo_executor = ThreadPoolExecutor(1, thread_name_prefix="vo_stereo")
         return self._stereo_executor
 
-    def _fuse_stereo(self, measured_px: np.ndarray, disparity: torch.Tensor) -> torch.Tensor:
+    def _fuse_stereo(
+        self,
+        measured_px: np.ndarray,
+        disparity: torch.Tensor,
+        left_t: torch.Tensor,
+        k_net: torch.Tensor,
+        baseline: float,
+    ) -> torch.Tensor:
         """Return the network's disparity corrected by the measurement (at the view's size).
 
-        As a fraction of the width, kept in the network's range.
+        As a fraction of the width, kept in the network's range; held at the ground's
+        (``ground_floor``) where the match cannot be trusted.
         """
         size = (self.network_width, self.network_height)
         if measured_px.shape[::-1] != size:
             measured_px = shrink_disparity(measured_px, size)
         network_px = disparity[0, 0].float().cpu().numpy() * self.network_width
         fused_px = self.stereo_fusion.fill(measured_px, network_px)
+        if self.config.ground_floor:
+            k = k_net.double().cpu().numpy()
+            plane = fit_ground_plane(measured_px, k, float(k[0, 0]) * baseline)
+            if plane is not None:
+                grey = left_t[0].mean(dim=0).mul(255.0).cpu().numpy()
+                fused_px = floor_at_ground(
+                    fused_px, measured_px, grey, plane, self.config.ground_floor_texture
+                )
         fused_px = np.clip(fused_px, self.min_disparity_px, self.max_disparity_px)
         return torch.from_numpy(fused_px / self.network_width).to(disparity)[None, None]
 
