@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sganvo_ros.vo.ground_floor import GroundPlane, fit_ground_plane, floor_at_ground, texture
+from sganvo_ros.vo.ground_floor import GroundFloor, GroundPlane, fit_ground_plane, texture
 
 HEIGHT, WIDTH = 128, 416
 K = np.array([[208.0, 0.0, 208.0], [0.0, 208.0, 64.0], [0.0, 0.0, 1.0]])
@@ -54,24 +54,34 @@ def test_no_ground_is_fitted_to_what_is_not_ground_under_a_camera(what, matches)
 def test_the_floor_holds_only_untrusted_pixels_below_the_horizon() -> None:
     plane = GroundPlane(0.0, 0.2, -0.2 * 64, 1.0)  # horizon at row 64, 4 px of disparity at 84
     ground = plane.disparity((HEIGHT, WIDTH))
-    flat = np.full((HEIGHT, WIDTH), 128.0, np.float32)  # no texture anywhere
-    striped = np.tile(np.where(np.arange(WIDTH) % 4 < 2, 60.0, 200.0), (HEIGHT, 1))
     disparity = np.full((HEIGHT, WIDTH), 1.0, np.float32)  # farther than the ground below 69
-    unmatched = np.full((HEIGHT, WIDTH), np.nan, np.float32)
-
-    floored = floor_at_ground(disparity, unmatched, flat, plane, 2.0)
     below = ground > 1.0
+
+    floored = GroundFloor(plane, np.ones((HEIGHT, WIDTH), bool)).hold(disparity)
     assert np.array_equal(floored[below], ground[below])  # held at the ground
     assert np.array_equal(floored[~below], disparity[~below])  # nearer, or above the horizon
-
-    matched = disparity.copy()
-    assert np.array_equal(floor_at_ground(disparity, matched, striped, plane, 2.0), disparity)
-    floored = floor_at_ground(disparity, matched, flat, plane, 2.0)
-    assert np.array_equal(floored[below], ground[below])
-    assert np.array_equal(floor_at_ground(disparity, matched, flat, plane, 0.0), disparity)
-
+    trusted = GroundFloor(plane, np.zeros((HEIGHT, WIDTH), bool))
+    assert np.array_equal(trusted.hold(disparity), disparity)
     obstacle = np.full((HEIGHT, WIDTH), 30.0, np.float32)  # nearer than the ground everywhere
-    assert np.array_equal(floor_at_ground(obstacle, unmatched, flat, plane, 2.0), obstacle)
+    assert np.array_equal(GroundFloor(plane, np.ones_like(below)).hold(obstacle), obstacle)
+
+
+def test_unmatched_pixels_and_matches_in_weak_texture_are_the_untrusted_ones() -> None:
+    matches = ground_disparity(0.3)
+    matches[100:, :200] = np.nan  # unmatched
+    flat = np.full((HEIGHT, WIDTH), 128.0, np.float32)
+    striped = np.tile(np.where(np.arange(WIDTH) % 4 < 2, 60.0, 200.0), (HEIGHT, 1))
+    grey = np.where(np.arange(WIDTH) < WIDTH // 2, flat, striped).astype(np.float32)
+    floor = GroundFloor.of_frame(matches, grey, K, FX_BASELINE, 2.0)
+    assert floor is not None
+    unmatched = ~np.isfinite(matches)
+    assert floor.untrusted[unmatched].all()
+    assert floor.untrusted[:, : WIDTH // 2 - 8].all()  # flat: too weak to match on
+    striped_matches = ~unmatched & (np.arange(WIDTH) > WIDTH // 2 + 8)
+    assert not floor.untrusted[striped_matches].any()
+    only_unmatched = GroundFloor.of_frame(matches, grey, K, FX_BASELINE, 0.0)
+    assert np.array_equal(only_unmatched.untrusted, unmatched)
+    assert GroundFloor.of_frame(np.full_like(matches, 3.0), grey, K, FX_BASELINE, 2.0) is None
 
 
 def test_texture_is_the_horizontal_gradient_a_match_needs() -> None:

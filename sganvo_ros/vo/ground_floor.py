@@ -74,31 +74,44 @@ def fit_ground_plane(
     if v.size < max(MIN_POINTS_SHARE * height * width, 3 * RANSAC_HYPOTHESES):
         return None
     every = -(-v.size // FIT_POINTS)  # ceil: an even spread of at most FIT_POINTS
-    v, u = v[::every], u[::every]
-    d = below[v, u].astype(np.float64)
-    points = np.stack([u, v + max(first_row, 0), np.ones_like(u)], axis=1).astype(np.float64)
+    u = u[::every].astype(np.float64)
+    d = below[v[::every], u.astype(int)].astype(np.float64)
+    v = v[::every].astype(np.float64) + max(first_row, 0)
     tolerance = INLIER_PX + INLIER_SHARE * d
     triples = np.random.default_rng(0).integers(0, d.size, (RANSAC_HYPOTHESES, 3))
-    systems = points[triples]
+    systems = np.stack([u[triples], v[triples], np.ones(triples.shape)], axis=-1)
     solvable = np.abs(np.linalg.det(systems)) > 1e-6
     if not solvable.any():
         return None
     planes = np.linalg.solve(systems[solvable], d[triples][solvable][..., None])[..., 0]
-    residuals = points @ planes.T  # in place below: fresh temporaries this size are slow
-    residuals -= d[:, None]
-    np.abs(residuals, out=residuals)
-    votes = np.count_nonzero(residuals < tolerance[:, None], axis=0)
-    inliers = np.abs(points @ planes[int(np.argmax(votes))] - d) < tolerance
-    if inliers.sum() < 3:
+    # A hypothesis at a time, element-wise: no BLAS call, whose threads would spin against
+    # the node's, and no hypotheses-by-matches temporary, slow to allocate.
+    votes = [np.count_nonzero(np.abs(u * a + v * b + (c - d)) < tolerance) for a, b, c in planes]
+    a, b, c = planes[int(np.argmax(votes))]
+    inliers = np.abs(u * a + v * b + c - d) < tolerance
+    try:
+        a, b, c = _least_squares_plane(u[inliers], v[inliers], d[inliers])
+    except np.linalg.LinAlgError:  # the inliers on one line
         return None
-    a, b, c = np.linalg.lstsq(points[inliers], d[inliers], rcond=None)[0]
-    support = float((np.abs(points @ np.array([a, b, c]) - d) < tolerance).mean())
+    support = float((np.abs(u * a + v * b + c - d) < tolerance).mean())
     plane = GroundPlane(float(a), float(b), float(c), support)
     if plane.b <= 0 or plane.support < MIN_SUPPORT or abs(plane.a) > MAX_ROLL * plane.b:
         return None
     if not MIN_HEIGHT_M <= plane.height_m(intrinsics, fx_baseline) <= MAX_HEIGHT_M:
         return None
     return plane
+
+
+def _least_squares_plane(u: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Solve ``d = a u + b v + c`` by its 3x3 normal equations (sums, not BLAS)."""
+    normal = np.array(
+        [
+            [(u * u).sum(), (u * v).sum(), u.sum()],
+            [(u * v).sum(), (v * v).sum(), v.sum()],
+            [u.sum(), v.sum(), float(u.size)],
+        ]
+    )
+    return np.linalg.solve(normal, np.array([(u * d).sum(), (v * d).sum(), d.sum()]))
 
 
 def texture(grey: np.ndarray) -> np.ndarray:
@@ -108,24 +121,39 @@ def texture(grey: np.ndarray) -> np.ndarray:
     return np.sqrt(cv2.blur(gradient * gradient, window, borderType=cv2.BORDER_REFLECT))
 
 
-def floor_at_ground(
-    disparity_px: np.ndarray,
-    measured_px: np.ndarray,
-    grey: np.ndarray,
-    plane: GroundPlane,
-    min_texture: float,
-) -> np.ndarray:
-    """Hold the disparity at or above the ground's where the match cannot be trusted.
+@dataclass(frozen=True)
+class GroundFloor:
+    """A frame's ground, and its pixels whose match cannot be trusted against it."""
 
-    ``disparity_px``: the depth image's disparity (px); ``measured_px``: the matches of the
-    same pixels (NaN = none); ``grey``: the left image, 0-255. A pixel below the plane's
-    horizon that is unmatched, or matched in a texture under ``min_texture``, takes the
-    larger of its disparity and the ground's.
-    """
-    ground = plane.disparity(disparity_px.shape)
-    untrusted = ~np.isfinite(measured_px)
-    if min_texture > 0:
-        untrusted |= texture(grey) < min_texture
-    floored = untrusted & (ground > 0) & (disparity_px < ground)
-    return np.where(floored, ground, disparity_px).astype(np.float32)
+    plane: GroundPlane
+    untrusted: np.ndarray  # bool [H, W]: unmatched, or matched in too weak a texture
 
+    @classmethod
+    def of_frame(
+        cls,
+        measured_px: np.ndarray,
+        grey: np.ndarray,
+        intrinsics: np.ndarray,
+        fx_baseline: float,
+        min_texture: float,
+    ) -> GroundFloor | None:
+        """Fit the ground to the matches (px, NaN = none) of ``grey`` (0-255); None if none.
+
+        A match in a texture under ``min_texture`` is not trusted (0: only unmatched pixels).
+        """
+        plane = fit_ground_plane(measured_px, intrinsics, fx_baseline)
+        if plane is None:
+            return None
+        untrusted = ~np.isfinite(measured_px)
+        if min_texture > 0:
+            untrusted |= texture(grey) < min_texture
+        return cls(plane, untrusted)
+
+    def hold(self, disparity_px: np.ndarray) -> np.ndarray:
+        """Return the disparity (px) with each untrusted pixel held at or above the ground's.
+
+        Only below the plane's horizon, where its disparity is positive.
+        """
+        ground = self.plane.disparity(disparity_px.shape)
+        floored = self.untrusted & (ground > 0) & (disparity_px < ground)
+        return np.where(floored, ground, disparity_px).astype(np.float32)

@@ -30,13 +30,26 @@ import torch
 
 from sganvo_ros.model.sganvo import SGANVOState, StepOutput
 from sganvo_ros.vo.alignment_view import AlignmentView
+from sganvo_ros.vo.ground_floor import GroundFloor
 from sganvo_ros.vo.network_input import InputFit
+
+
+@dataclass(frozen=True)
+class StereoMeasurement:
+    """A pair's stereo matches (px, NaN = none), at the view's and the network's size.
+
+    ``floor``: the ground fitted to them (``OdometerConfig.ground_floor``), or None.
+    """
+
+    view_px: np.ndarray
+    network_px: np.ndarray
+    floor: GroundFloor | None
 
 
 class StereoResult(Protocol):
     """A stereo match, made already or in the matcher's thread: ``result()`` waits for it."""
 
-    def result(self) -> np.ndarray: ...
+    def result(self) -> StereoMeasurement: ...
 
 
 @dataclass(frozen=True)

@@ -75,7 +75,7 @@ from sganvo_ros.vo.covariance import (
     compose_covariance,
     disparity_noise_gain,
 )
-from sganvo_ros.vo.ground_floor import fit_ground_plane, floor_at_ground
+from sganvo_ros.vo.ground_floor import GroundFloor
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
 from sganvo_ros.vo.motion_refinement import (
     MAX_BLUR_PX,
@@ -84,7 +84,7 @@ from sganvo_ros.vo.motion_refinement import (
     refine_motion,
 )
 from sganvo_ros.vo.network_input import InputFit, check_input_fit
-from sganvo_ros.vo.network_pass import FrameInputs, NetworkPass, Recurrence
+from sganvo_ros.vo.network_pass import FrameInputs, NetworkPass, Recurrence, StereoMeasurement
 from sganvo_ros.vo.stereo_depth import (
     AUTO_BLOCK_MIN_FX_BASELINE_PX,
     AUTO_MATCHER,
@@ -451,10 +451,10 @@ def _starts_without_a_last_motion(start: torch.Tensor) -> list[torch.Tensor]:
 class _Done:
     """A stereo match made at once, read as a future's (``stereo_beside_network`` off)."""
 
-    def __init__(self, measure, *images: np.ndarray) -> None:
-        self._result = measure(*images)
+    def __init__(self, measure, *arguments: Any) -> None:
+        self._result = measure(*arguments)
 
-    def result(self) -> np.ndarray:
+    def result(self) -> StereoMeasurement:
         return self._result
 
 
@@ -583,10 +583,11 @@ class Odometer:
         stereo = None
         if right_small is not None and self.config.stereo_depth:
             fusion = self._prepare_stereo_fusion(float(k_net[0, 0]) * base, view.scale)
+            job = (self._measure, fusion, view, left_small, k_net, base)
             if self.config.stereo_beside_network:
-                stereo = self._stereo_thread().submit(fusion.measure, view.left, view.right)
+                stereo = self._stereo_thread().submit(*job)
             else:
-                stereo = _Done(fusion.measure, view.left, view.right)
+                stereo = _Done(*job)
         frames = recurrence.frames_in_window
         hidden_reset = self.reset_every > 0 and frames == self.reset_every
         state = recurrence.state
@@ -638,9 +639,10 @@ class Odometer:
             view = network_pass.view
             fx_baseline = float(view.intrinsics[0, 0]) * base  # the aligned view's px m
             if network_pass.stereo is not None:
-                measured_px = network_pass.stereo.result()
+                measurement = network_pass.stereo.result()
+                measured_px = measurement.view_px
                 measured = float(np.isfinite(measured_px).mean())
-                disparity = self._fuse_stereo(measured_px, disparity, left_t, k_net, base)
+                disparity = self._fuse_stereo(measurement, disparity)
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
                 depth = disparity_to_depth(disparity * self.network_width, fx, base)
             residual = None if right_t is None else stereo_residual(left_t, right_t, disparity)
@@ -772,32 +774,45 @@ class Odometer:
             self._stereo_executor = ThreadPoolExecutor(1, thread_name_prefix="vo_stereo")
         return self._stereo_executor
 
-    def _fuse_stereo(
+    def _measure(
         self,
-        measured_px: np.ndarray,
-        disparity: torch.Tensor,
-        left_t: torch.Tensor,
+        fusion: StereoDepthFusion,
+        view: AlignmentView,
+        left_small: np.ndarray,
         k_net: torch.Tensor,
         baseline: float,
+    ) -> StereoMeasurement:
+        """Match the view's pair, and fit the ground floor (``ground_floor``) to the matches.
+
+        All of it needs the images alone, so it may run beside the network.
+        """
+        view_px = fusion.measure(view.left, view.right)
+        size = (self.network_width, self.network_height)
+        network_px = view_px if view_px.shape[::-1] == size else shrink_disparity(view_px, size)
+        floor = None
+        if self.config.ground_floor:
+            k = k_net.double().cpu().numpy()
+            floor = GroundFloor.of_frame(
+                network_px,
+                left_small.mean(axis=2, dtype=np.float32),  # grey, 0-255
+                k,
+                float(k[0, 0]) * baseline,
+                self.config.ground_floor_texture,
+            )
+        return StereoMeasurement(view_px, network_px, floor)
+
+    def _fuse_stereo(
+        self, measurement: StereoMeasurement, disparity: torch.Tensor
     ) -> torch.Tensor:
-        """Return the network's disparity corrected by the measurement (at the view's size).
+        """Return the network's disparity corrected by the measurement (at the network's size).
 
         As a fraction of the width, kept in the network's range; held at the ground's
         (``ground_floor``) where the match cannot be trusted.
         """
-        size = (self.network_width, self.network_height)
-        if measured_px.shape[::-1] != size:
-            measured_px = shrink_disparity(measured_px, size)
         network_px = disparity[0, 0].float().cpu().numpy() * self.network_width
-        fused_px = self.stereo_fusion.fill(measured_px, network_px)
-        if self.config.ground_floor:
-            k = k_net.double().cpu().numpy()
-            plane = fit_ground_plane(measured_px, k, float(k[0, 0]) * baseline)
-            if plane is not None:
-                grey = left_t[0].mean(dim=0).mul(255.0).cpu().numpy()
-                fused_px = floor_at_ground(
-                    fused_px, measured_px, grey, plane, self.config.ground_floor_texture
-                )
+        fused_px = self.stereo_fusion.fill(measurement.network_px, network_px)
+        if measurement.floor is not None:
+            fused_px = measurement.floor.hold(fused_px)
         fused_px = np.clip(fused_px, self.min_disparity_px, self.max_disparity_px)
         return torch.from_numpy(fused_px / self.network_width).to(disparity)[None, None]
 
