@@ -15,8 +15,9 @@ they differ (a lost or failed frame, a dropped one, a reset or a reconfiguration
 them) the network step is redone on the kept one. A pipelined odometer therefore gives
 the same trajectory as one stepped frame by frame, to the bit.
 
-The stereo matching of a frame needs its fitted images alone, so a pass also carries that
-match, made in a thread of its own while the network runs (``stereo_beside_network``).
+The stereo matching of a frame, and the ground fitted to its matches, need its fitted images
+alone, so a pass also carries them, made in a thread of their own while the network runs
+(``stereo_beside_network``).
 """
 
 from __future__ import annotations
@@ -83,12 +84,13 @@ class NetworkPass:
     """A frame's network step and what the alignment needs of it.
 
     ``fit``: how the input reached the network's size; ``view``: what the stereo matching
-    and the alignment see; ``stereo``: its match (None without stereo), made beside the
-    network with ``stereo_beside_network``; ``k_net``: the network input's intrinsics;
-    ``left_t``/``right_t``: the fitted images as the network's tensors; ``baseline``: the
-    one used, in metres; ``hidden_reset``: the reset policy zeroed the state before this
-    frame; ``first``: no frame came before it since ``reset()``; ``after``: the identity of
-    the recurrence it continued; ``seconds``: how long the step took.
+    and the alignment see; ``stereo``: its :class:`StereoMeasurement` (None without stereo),
+    made beside the network with ``stereo_beside_network``; ``k_net``: the network input's
+    intrinsics; ``left_t``/``right_t``: the fitted images as the network's tensors;
+    ``baseline``: the one used, in metres; ``hidden_reset``: the reset policy zeroed the
+    state before this frame; ``first``: no frame came before it since ``reset()``;
+    ``after``: the identity of the recurrence it continued; ``seconds``: how long the step
+    took.
     """
 
     inputs: FrameInputs
