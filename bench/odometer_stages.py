@@ -41,7 +41,8 @@ from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TRAJECTORY = ROOT.parent / "shared" / "data" / "kitti_odometry_gt_poses" / "10.txt"
 # the means added one by one: each row has those of the rows above it
-_PARABOLA = {"stereo_subpixel_iterations": 0}  # the matcher's own sub-pixel disparities
+_NO_FLOOR = {"ground_floor": False}  # the depth image without the ground floor
+_PARABOLA = {"stereo_subpixel_iterations": 0, **_NO_FLOOR}  # the matcher's own sub-pixel ones
 _HALF_SIZE = {"refine_finest_level": 1, **_PARABOLA}
 _BEFORE = {
     "try_last_motion": False, "refine_on_measured": False, "keyframe_max_flow_px": 0.0,
@@ -70,9 +71,12 @@ STAGES = {
     "+ aligned against a keyframe (the default before)": OdometerConfig(**_HALF_SIZE),
     "+ finished at full size by two steps (the default before)": OdometerConfig(**_PARABOLA),
     "+ sub-pixel disparities refined on the pair (the default before)": OdometerConfig(
-        stereo_prior_noise=0.0
+        stereo_prior_noise=0.0, **_NO_FLOOR
     ),
-    "+ each match averaged with the scaled network (the node's default)": OdometerConfig(),
+    "+ each match averaged with the scaled network (the default before)": OdometerConfig(
+        **_NO_FLOOR
+    ),
+    "+ the ground as a floor for the depth image (the node's default)": OdometerConfig(),
     "the node's default, twenty steps at full size": OdometerConfig(
         refine_full_size_iterations=-1
     ),
