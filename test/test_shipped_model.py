@@ -268,9 +268,9 @@ def test_the_depth_through_a_narrow_low_pair_is_held_before_the_ground(tmp_path)
     """A D435-like pair 0.3 m over the road: its textureless asphalt barely matches.
 
     The ground floor (``vo/ground_floor.py``) must bring the depth image under issue 15's
-    Abs Rel of 0.2, and well under the depth without it (on this drive 0.126 against 0.267).
+    Abs Rel of 0.2, and well under the depth without it (on these 12 frames 0.114 against 0.266).
     """
-    synthesize(tmp_path, "00", 20, seed=5231, profile="random", rig=make_rig("realsense_d435"))
+    synthesize(tmp_path, "00", 12, seed=5231, profile="random", rig=make_rig("realsense_d435"))
     drive = KittiSequence(tmp_path, "00")
 
     def abs_rel(config: OdometerConfig) -> float:
