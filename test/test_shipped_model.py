@@ -235,6 +235,19 @@ def test_the_covariance_through_a_camera_narrower_than_the_network_matches_the_e
     assert without_gain > 2.5, without_gain
 
 
+def _depth_abs_rel(drive: KittiSequence, config: OdometerConfig) -> float:
+    """Return the shipped odometer's depth Abs Rel over ``drive``, scored as the eval CLI does."""
+    odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=config)
+    depth = DepthEvaluation(DepthEvalConfig())
+    for position, frame in enumerate(drive.frames()):
+        estimate = odometer.step(
+            frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+        )
+        truth = cropped(drive.depth(position), estimate.input_crop)
+        depth.images.append(evaluate_depth_map(truth, estimate.depth, depth.config))
+    return depth.metrics()["abs_rel"]
+
+
 def test_the_depth_through_a_narrow_pair_leans_on_the_network_where_matches_are_weak(
     tmp_path,
 ) -> None:
@@ -247,20 +260,9 @@ def test_the_depth_through_a_narrow_pair_leans_on_the_network_where_matches_are_
     synthesize(tmp_path, "00", 20, seed=5230, profile="random", rig=make_rig("oak_d"))
     drive = KittiSequence(tmp_path, "00")
 
-    def abs_rel(config: OdometerConfig) -> float:
-        odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=config)
-        depth = DepthEvaluation(DepthEvalConfig())
-        for position, frame in enumerate(drive.frames()):
-            estimate = odometer.step(
-                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
-            )
-            truth = cropped(drive.depth(position), estimate.input_crop)
-            depth.images.append(evaluate_depth_map(truth, estimate.depth, depth.config))
-        return depth.metrics()["abs_rel"]
-
     # without the ground floor, which holds many of the same pixels (the test below)
-    averaged = abs_rel(OdometerConfig(ground_floor=False))
-    as_measured = abs_rel(OdometerConfig(stereo_prior_noise=0.0, ground_floor=False))
+    averaged = _depth_abs_rel(drive, OdometerConfig(ground_floor=False))
+    as_measured = _depth_abs_rel(drive, OdometerConfig(stereo_prior_noise=0.0, ground_floor=False))
     assert averaged < 0.9 * as_measured, (averaged, as_measured)
 
 
@@ -273,16 +275,6 @@ def test_the_depth_through_a_narrow_low_pair_is_held_before_the_ground(tmp_path)
     synthesize(tmp_path, "00", 12, seed=5231, profile="random", rig=make_rig("realsense_d435"))
     drive = KittiSequence(tmp_path, "00")
 
-    def abs_rel(config: OdometerConfig) -> float:
-        odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=config)
-        depth = DepthEvaluation(DepthEvalConfig())
-        for position, frame in enumerate(drive.frames()):
-            estimate = odometer.step(
-                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
-            )
-            truth = cropped(drive.depth(position), estimate.input_crop)
-            depth.images.append(evaluate_depth_map(truth, estimate.depth, depth.config))
-        return depth.metrics()["abs_rel"]
-
-    floored, unfloored = abs_rel(OdometerConfig()), abs_rel(OdometerConfig(ground_floor=False))
+    floored = _depth_abs_rel(drive, OdometerConfig())
+    unfloored = _depth_abs_rel(drive, OdometerConfig(ground_floor=False))
     assert floored < 0.2 and floored < 0.75 * unfloored, (floored, unfloored)
