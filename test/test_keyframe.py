@@ -38,28 +38,58 @@ def test_no_usable_pixel_or_a_point_behind_the_keyframe_asks_for_a_new_keyframe(
     assert mean_flow_px(torch.full((1, 1, 32, 80), 5.0), behind, K, 60.0) == math.inf
 
 
-def test_the_step_covariance_is_the_keyframe_alignments_in_the_previous_cameras_axes():
-    """Monte Carlo: perturb T_key_cur as the covariance says, and look at T_prev_cur."""
-    rng = np.random.default_rng(0)
+def _perturbed(transform: np.ndarray, sample: np.ndarray) -> np.ndarray:
+    """``transform`` with the error ``sample`` ``[dt, dphi]`` of the covariance convention."""
+    noisy = transform.copy()
+    noisy[:3, 3] += sample[:3]
+    rotation = pose_vec_to_mat(torch.tensor([[0, 0, 0, *sample[3:]]], dtype=torch.float64))
+    noisy[:3, :3] = rotation[0, :3, :3].numpy() @ transform[:3, :3]
+    return noisy
+
+
+def _error(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    error_rotation = estimate[:3, :3] @ truth[:3, :3].T
+    antisymmetric = 0.5 * (error_rotation - error_rotation.T)  # [phi]_x for small phi
+    phi = np.array([antisymmetric[2, 1], antisymmetric[0, 2], antisymmetric[1, 0]])
+    return np.r_[estimate[:3, 3] - truth[:3, 3], phi]
+
+
+def _random_covariance(rng: np.random.Generator) -> np.ndarray:
     spread = rng.normal(size=(6, 6)) * np.r_[0.02, 0.01, 0.05, 0.002, 0.003, 0.001]
-    raw = spread.T @ spread
+    return spread.T @ spread
+
+
+@pytest.mark.parametrize("previous_known", [True, False])
+def test_the_step_covariance_carries_both_alignments_against_the_keyframe(previous_known):
+    """Monte Carlo: perturb T_key_cur and T_key_prev as their covariances say."""
+    rng = np.random.default_rng(0)
+    current, previous = _random_covariance(rng), _random_covariance(rng)
     t_key_prev = _motion(0.3, -0.1, 1.5, 0.02, 0.3, -0.05).numpy()
     t_key_cur = _motion(0.4, -0.1, 2.4, 0.03, 0.45, -0.04).numpy()
     t_prev_cur = np.linalg.inv(t_key_prev) @ t_key_cur
-    step = step_from_keyframe(raw, t_key_prev)
+    previous_or_none = None if previous_known else previous
+    step = step_from_keyframe(current, t_key_cur, previous_or_none, t_key_prev)
+    samples = rng.multivariate_normal(np.zeros(12), np.kron(np.eye(2), np.eye(6)), size=20000)
     errors = []
-    for sample in rng.multivariate_normal(np.zeros(6), raw, size=20000):
-        noisy = t_key_cur.copy()
-        noisy[:3, 3] += sample[:3]
-        rotation = pose_vec_to_mat(torch.tensor([[0, 0, 0, *sample[3:]]], dtype=torch.float64))
-        noisy[:3, :3] = rotation[0, :3, :3].numpy() @ t_key_cur[:3, :3]
-        moved = np.linalg.inv(t_key_prev) @ noisy
-        error_rotation = moved[:3, :3] @ t_prev_cur[:3, :3].T
-        antisymmetric = 0.5 * (error_rotation - error_rotation.T)  # [phi]_x for small phi
-        phi = np.array([antisymmetric[2, 1], antisymmetric[0, 2], antisymmetric[1, 0]])
-        errors.append(np.r_[moved[:3, 3] - t_prev_cur[:3, 3], phi])
+    for sample in samples:
+        noisy_cur = _perturbed(t_key_cur, np.linalg.cholesky(current) @ sample[:6])
+        noisy_prev = t_key_prev
+        if not previous_known:
+            noisy_prev = _perturbed(t_key_prev, np.linalg.cholesky(previous) @ sample[6:])
+        errors.append(_error(np.linalg.inv(noisy_prev) @ noisy_cur, t_prev_cur))
     empirical = np.cov(np.array(errors).T)
     np.testing.assert_allclose(empirical, step, atol=0.05 * np.abs(step).max())
+
+
+def test_the_previous_frames_error_adds_to_the_step():
+    rng = np.random.default_rng(1)
+    current, previous = _random_covariance(rng), _random_covariance(rng)
+    t_key_prev = _motion(0.0, 0.0, 0.1, 0.0, 0.01, 0.0).numpy()
+    t_key_cur = _motion(0.0, 0.0, 0.2, 0.0, 0.02, 0.0).numpy()
+    known = step_from_keyframe(current, t_key_cur, None, t_key_prev)
+    both = step_from_keyframe(current, t_key_cur, previous, t_key_prev)
+    assert np.all(np.linalg.eigvalsh(both - known) > -1e-12)
+    assert np.trace(both) == pytest.approx(np.trace(current) + np.trace(previous), rel=1e-3)
 
 
 def _step_all(odometer, frames):
@@ -117,6 +147,29 @@ def test_against_an_older_keyframe_the_starts_are_composed_with_the_last_frames_
         np.testing.assert_allclose(
             last.numpy(), t_key_prev @ estimates[i].t_prev_cur, atol=1e-5
         )
+
+
+def test_a_step_between_two_frames_of_one_keyframe_carries_the_previous_frames_error(
+    monkeypatch,
+):
+    from sganvo_ros.vo import odometer as odometer_module
+
+    calls = []
+
+    def recording(current, t_key_cur, previous, t_key_prev):
+        calls.append({"current": current, "previous": previous, "t_key_prev": t_key_prev})
+        return step_from_keyframe(current, t_key_cur, previous, t_key_prev)
+
+    monkeypatch.setattr(odometer_module, "step_from_keyframe", recording)
+    odometer = Odometer(tiny_model(), OdometerConfig(keyframe_max_flow_px=1e6, **FORWARD))
+    _step_all(odometer, FRAMES[:5])
+    terms = 3  # photometric, depth, offset: each goes through step_from_keyframe
+    assert len(calls) >= 2 * terms, "fewer than two frames were carried by the keyframe"
+    for term in range(terms):  # the first carried frame's previous frame is the keyframe
+        assert calls[term]["previous"] is None
+        np.testing.assert_allclose(calls[term]["t_key_prev"], np.eye(4), atol=1e-12)
+    for before, after in zip(calls[:-terms], calls[terms:], strict=True):
+        np.testing.assert_array_equal(after["previous"], before["current"])
 
 
 def test_off_aligns_every_frame_against_the_previous_one(monkeypatch):

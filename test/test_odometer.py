@@ -272,10 +272,12 @@ def test_a_refined_step_carries_the_alignments_covariance_scaled_as_configured()
     """Kappa times the photometric term plus sigma_d^2 and sigma_c^2 times the depth's.
 
     The decorrelation's share of each axis's variance is added on the diagonal. Aligned
-    forward only: both ways, the terms are two alignments' (``test_two_way.py``).
+    forward only and frame to frame: both ways, or between two frames of one keyframe, the
+    terms are two alignments' (``test_two_way.py``, ``test_keyframe.py``).
     """
     config = OdometerConfig(
         alignment_directions="forward",
+        keyframe_max_flow_px=0.0,
         covariance_scale=30.0,
         covariance_disparity_stddev_px=0.7,
         covariance_disparity_offset_px=0.3,

@@ -189,6 +189,31 @@ def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None
     assert result["rotation"]["mean_nees"] > 0.3, result
 
 
+def test_a_creeping_cameras_step_carries_both_alignments_against_the_keyframe(
+    tmp_path, monkeypatch
+) -> None:
+    """KITTI's rig waits, then creeps off: the keyframe carries most frames.
+
+    Each such step is the difference of two frames' alignments against the keyframe, so its
+    covariance carries both. Counting the previous frame's pose as known made the steps too
+    sure: on this drive a mean NEES of 2.16, against 1.64 with both.
+    """
+    synthesize(tmp_path, "00", 80, (416, 128), seed=5300, profile="slow_start")
+    drive = KittiSequence(tmp_path, "00")
+    both = _step_consistency(drive)["full"]["mean_nees"]
+    step_from_keyframe = odometer_module.step_from_keyframe
+    monkeypatch.setattr(
+        odometer_module,
+        "step_from_keyframe",
+        lambda current, t_key_cur, previous, t_key_prev: step_from_keyframe(
+            current, t_key_cur, None, t_key_prev
+        ),
+    )
+    previous_known = _step_consistency(drive)["full"]["mean_nees"]
+    assert 0.5 < both < 2.0, both
+    assert both < 0.85 * previous_known, (both, previous_known)
+
+
 def test_aligning_both_ways_lowers_the_step_error_through_a_narrow_pair(zed_drive) -> None:
     """The default aligns both ways on a narrow pair: each step under two frames' depths.
 

@@ -10,10 +10,13 @@ its appearance. A new keyframe is taken once the mean optical flow from the keyf
 limit (DSO's criterion: beyond it occlusions and perspective change spoil the alignment), or
 when the alignment against it fails and the odometer falls back to the previous frame.
 
-Covariances follow the convention of :mod:`sganvo_ros.vo.covariance`. The step
-``T_prev_cur = T_key_prev^-1 T_key_cur`` takes the alignment's covariance of ``T_key_cur``,
-rotated into the previous camera's axes (``T_key_prev`` counted as known), and the pose's
-covariance is composed from the keyframe's pose, not along every frame.
+Covariances follow the convention of :mod:`sganvo_ros.vo.covariance`. The pose's covariance
+is composed from the keyframe's pose, not along every frame. The step
+``T_prev_cur = T_key_prev^-1 T_key_cur`` carries the errors of both alignments against the
+keyframe, the current frame's and the previous one's: each frame was aligned with its own
+depth and its own image, so the two count as independent. Counting ``T_key_prev`` as known
+made a creeping camera's steps about twice as sure as their errors
+(``docs/odometer_accuracy.md``, "The step between two frames of one keyframe").
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import numpy as np
 import torch
 
 from sganvo_ros.geometry import backproject
+from sganvo_ros.vo.covariance import skew
 
 FLOW_STRIDE = 4  # the flow is averaged over every 4th pixel of every 4th row: plenty
 
@@ -38,6 +42,9 @@ class Keyframe:
     pose_covariance: np.ndarray  # [6, 6] of ``pose``
     t_key_prev: torch.Tensor  # [4, 4] float64: the last tracked frame in the keyframe
     frames: int = 0  # frames tracked against this keyframe
+    # the covariance terms (photometric, depth, offset; keyframe axes) of ``t_key_prev``'s
+    # alignment: None while the last tracked frame is the keyframe itself, known exactly
+    key_prev_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def at(cls, image: torch.Tensor, pose: np.ndarray, pose_covariance: np.ndarray) -> Keyframe:
@@ -72,14 +79,27 @@ def mean_flow_px(
     return float(flow.mean())
 
 
-def step_from_keyframe(covariance_key_cur: np.ndarray, t_key_prev: np.ndarray) -> np.ndarray:
-    """Return the covariance of ``T_prev_cur`` from the alignment's of ``T_key_cur``.
+def step_from_keyframe(
+    covariance_key_cur: np.ndarray,
+    t_key_cur: np.ndarray,
+    covariance_key_prev: np.ndarray | None,
+    t_key_prev: np.ndarray,
+) -> np.ndarray:
+    """Return the covariance of ``T_prev_cur = T_key_prev^-1 T_key_cur`` in the previous axes.
 
-    ``covariance_key_cur`` is in the keyframe's axes; the step's is the same error seen from
-    the previous camera, whose pose in the keyframe counts as known.
+    ``covariance_key_cur`` and ``covariance_key_prev`` are the two alignments' covariances in
+    the keyframe's axes, independent; None for the second: ``T_key_prev`` is exact (the
+    previous frame is the keyframe). With ``R`` the rotation of ``T_key_prev``, ``d`` the
+    step's translation in the keyframe's axes, a current error ``(dt, dphi)`` moves the step
+    by ``R^T (dt, dphi)`` and a previous one by ``(-R^T dt + R^T [d]_x dphi, -R^T dphi)``.
     """
     rotation = np.asarray(t_key_prev, dtype=np.float64)[:3, :3].T
-    rotate = np.zeros((6, 6))
-    rotate[:3, :3] = rotate[3:, 3:] = rotation
-    step = rotate @ covariance_key_cur @ rotate.T
+    current = np.zeros((6, 6))
+    current[:3, :3] = current[3:, 3:] = rotation
+    step = current @ covariance_key_cur @ current.T
+    if covariance_key_prev is not None:
+        translation = np.asarray(t_key_cur, dtype=np.float64)[:3, 3] - t_key_prev[:3, 3]
+        previous = -current
+        previous[:3, 3:] = rotation @ skew(translation)
+        step = step + previous @ covariance_key_prev @ previous.T
     return 0.5 * (step + step.T)

@@ -95,6 +95,7 @@ from sganvo_ros.vo.stereo_depth import (
 )
 from sganvo_ros.vo.two_way import inverse_step_covariance, midpoint, midpoint_terms
 
+CovarianceTerms = tuple[np.ndarray, np.ndarray, np.ndarray]  # photometric, depth, offset
 LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
 MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
 AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
@@ -240,7 +241,7 @@ class OdometerConfig:
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
     stereo_residual_reference: float = 0.1  # mean |I_left - warped I_right| in [0, 1]
-    covariance_scale: float = 0.512  # fitted by bench/covariance_consistency.py
+    covariance_scale: float = 0.512  # the last median fit of bench/covariance_consistency.py
     covariance_disparity_stddev_px: float = AUTO  # px of the aligned view, an effective noise
     covariance_disparity_offset_px: float = AUTO  # px of the aligned view
     covariance_decorrelation: float = AUTO
@@ -673,14 +674,14 @@ class Odometer:
         network_t_prev_cur = np.eye(4) if held else _rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
         depth_m = depth[0, 0].float().cpu().numpy()
-        covariance_terms = None
+        covariance_terms = key_terms = None
         if first:
             step_covariance, covariance_source = np.zeros((6, 6)), "first"
         elif lost_reason is not None:
             step_covariance, covariance_source = LOST_VARIANCE * np.eye(6), "lost"
         else:
             key_cur = None if t_key_cur is None else _rigid_float64(t_key_cur)
-            step_covariance, key_covariance, covariance_terms = self._step_covariance(
+            step_covariance, key_covariance, covariance_terms, key_terms = self._step_covariance(
                 t_prev_cur,
                 refinement,
                 backward,
@@ -702,7 +703,7 @@ class Odometer:
                 )
         self._pose = self._pose @ t_prev_cur
         if lost_reason is None:
-            self._follow_keyframe(view, t_key_cur, alignment_depth)
+            self._follow_keyframe(view, t_key_cur, alignment_depth, key_terms)
         dt_s = None if first else (stamp_ns - previous_stamp_ns) * 1e-9
         estimate = OdometryEstimate(
             index=self._index,
@@ -985,9 +986,16 @@ class Odometer:
         return backward, torch.from_numpy(both).to(forward.motion)
 
     def _follow_keyframe(
-        self, view: AlignmentView, t_key_cur: torch.Tensor | None, depth: torch.Tensor | None
+        self,
+        view: AlignmentView,
+        t_key_cur: torch.Tensor | None,
+        depth: torch.Tensor | None,
+        key_terms: CovarianceTerms | None,
     ) -> None:
         """After a tracked frame: keep the keyframe, or take this frame as the new one.
+
+        ``key_terms``: the covariance terms of ``t_key_cur``'s alignment, which the next
+        frame's step carries as its previous frame's error (:func:`step_from_keyframe`).
 
         Also note whether the camera moves slowly, for the next frame's alignment
         (``slow_blur_px``): the keyframe carried this frame, or it had carried one before.
@@ -1001,6 +1009,7 @@ class Odometer:
             self._slow_motion = carried or keyframe.frames > 0
             if carried:
                 keyframe.t_key_prev = t_key_cur.double()
+                keyframe.key_prev_terms = key_terms
                 keyframe.frames += 1
                 return
         self._keyframe = Keyframe.at(view.image, self._pose, self._pose_covariance)
@@ -1015,18 +1024,19 @@ class Odometer:
         fx_baseline: float,
         enlargement: float,
         noise: StereoNoise,
-    ) -> tuple[np.ndarray, np.ndarray | None, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
-        """Return the step's covariance, that of ``T_key_cur`` (or None), and the step's terms.
+    ) -> tuple[np.ndarray, np.ndarray | None, CovarianceTerms | None, CovarianceTerms | None]:
+        """Return the step's covariance, that of ``T_key_cur`` (or None), and both's terms.
 
         The alignment's of a kept refinement (of ``T_key_cur`` when the keyframe carried
-        the frame; ``fx_baseline`` of the aligned view in px m, ``enlargement`` its width
+        the frame, the step's then carrying the previous frame's alignment against the
+        keyframe too; ``fx_baseline`` of the aligned view in px m, ``enlargement`` its width
         over the camera crop's), with the alignment
         ``backward`` when it ran (:func:`~sganvo_ros.vo.two_way.midpoint_terms`), else the
         fixed fallback.
         """
         cfg = self.config
         if refinement is None or not refinement.kept or refinement.normal_matrix is None:
-            return fixed_step_covariance(cfg, residual), None, None
+            return fixed_step_covariance(cfg, residual), None, None, None
         aligned = t_prev_cur if t_key_cur is None else t_key_cur
         # the step's or T_key_cur's
         aligned_terms = alignment_terms(refinement, aligned, fx_baseline, enlargement)
@@ -1037,13 +1047,18 @@ class Odometer:
             aligned_terms = midpoint_terms(aligned_terms, inverted)
         if t_key_cur is None:
             step = calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise)
-            return step, None, aligned_terms
+            return step, None, aligned_terms, None
         t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
-        step_terms = tuple(step_from_keyframe(c, t_key_prev) for c in aligned_terms)
+        previous_terms = self._keyframe.key_prev_terms or (None,) * len(aligned_terms)
+        step_terms = tuple(
+            step_from_keyframe(current, t_key_cur, previous, t_key_prev)
+            for current, previous in zip(aligned_terms, previous_terms, strict=True)
+        )
         return (
             calibrated_covariance(*step_terms, cfg.covariance_scale, noise),
             calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise),
             step_terms,
+            aligned_terms,
         )
 
     def _check_inputs(self, left, right, intrinsics, baseline) -> None:
