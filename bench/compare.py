@@ -8,7 +8,8 @@ Drives: synthetic ones rendered by ``sganvo-synth`` into a cache folder (seed 90
 training drive uses): a random drive, sharp turns, stop-and-go, highway speeds, exposure
 steps with more sensor noise, a random drive at KITTI's full 1241x376, one random path
 filmed through KITTI's rig and through ZED-, RealSense- and OAK-D-like stereo cameras
-(``rig_*``), a still and a slow-starting robot (``*_zed``), and drives along the real KITTI
+(``rig_*``), and a second path through the same four (``rig_*_b``, seed 5201), a still and a
+slow-starting robot (``*_zed``), and drives along the real KITTI
 09 and 10 trajectories from ``../shared`` (skipped when absent). ``--kitti
 ROOT:SEQ`` (repeatable) compares on KITTI odometry folders of one's own instead: colour or
 gray, any size; depth is scored where ``depth_2/`` has it, trajectories where
@@ -56,6 +57,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_POSES = ROOT.parent / "shared/data/kitti_odometry_gt_poses"
 MODELS = ROOT / "sganvo_ros" / "models"
 RANDOM_DRIVE_SEED = 909  # no training or validation drive uses it
+SECOND_PATH_SEED = 5201  # neither: a held-out seed of bench/covariance_consistency.py
 BENCH_SIZE = (416, 128)
 KITTI_SIZE = (1241, 376)
 STRESS_SENSOR = SensorModel(noise_sigma=0.01, exposure_step=0.3)  # tunnel exits, more noise
@@ -72,6 +74,7 @@ class SynthDrive:
     sensor: SensorModel = SensorModel()
     frames_option: str | None = None  # fewer frames: --full-size-frames or --rig-frames
     rig: str = "kitti"  # a sganvo-synth --rig preset
+    seed: int = RANDOM_DRIVE_SEED  # the world's and a random path's
 
 
 SYNTH_DRIVES = (
@@ -87,6 +90,13 @@ SYNTH_DRIVES = (
     SynthDrive("rig_zed", size=None, frames_option="rig_frames", rig="zed"),
     SynthDrive("rig_d435", size=None, frames_option="rig_frames", rig="realsense_d435"),
     SynthDrive("rig_oak_d", size=None, frames_option="rig_frames", rig="oak_d"),
+    # The same four cameras on a second path: one path's drift ratios are partly its luck.
+    SynthDrive("rig_kitti_b", frames_option="rig_frames", seed=SECOND_PATH_SEED),
+    *(
+        SynthDrive(f"rig_{name}_b", size=None, frames_option="rig_frames", rig=rig,
+                   seed=SECOND_PATH_SEED)
+        for name, rig in (("zed", "zed"), ("d435", "realsense_d435"), ("oak_d", "oak_d"))
+    ),  # fmt: skip
     # A camera that stands still, and a robot that waits, then creeps off (ZED-like rig).
     SynthDrive("still_zed", profile="still", size=None, frames_option="rig_frames", rig="zed"),
     SynthDrive(
@@ -256,7 +266,7 @@ def _synth_sequences(args: argparse.Namespace) -> list[Sequence]:
                 "00",
                 count,
                 drive.size,
-                RANDOM_DRIVE_SEED,
+                drive.seed,
                 trajectory,
                 drive.sensor,
                 profile=drive.profile,
