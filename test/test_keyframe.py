@@ -69,7 +69,7 @@ def test_the_step_covariance_carries_both_alignments_against_the_keyframe(previo
     t_prev_cur = np.linalg.inv(t_key_prev) @ t_key_cur
     previous_or_none = None if previous_known else previous
     step = step_from_keyframe(current, t_key_cur, previous_or_none, t_key_prev)
-    samples = rng.multivariate_normal(np.zeros(12), np.kron(np.eye(2), np.eye(6)), size=20000)
+    samples = rng.standard_normal((20000, 12))
     errors = []
     for sample in samples:
         noisy_cur = _perturbed(t_key_cur, np.linalg.cholesky(current) @ sample[:6])
