@@ -1,3 +1,5 @@
+from concurrent.futures import ThreadPoolExecutor
+
 import cv2
 import numpy as np
 import pytest
@@ -34,6 +36,18 @@ def test_measure_recovers_the_disparity_up_to_the_left_border(matcher):
     np.testing.assert_allclose(np.median(measured[valid]), DISPARITY, atol=0.25)
     # without the left padding a matcher leaves its whole search range (48 px here) unmatched
     assert valid[:, 12:48].mean() > 0.8
+
+
+@pytest.mark.parametrize("matcher", MATCHERS)
+def test_two_threads_matching_on_one_fusion_get_what_each_gets_alone(matcher):
+    """The odometer matches in the thread that begins a frame and in the one that redoes it."""
+    fusion = StereoDepthFusion(max_disparity_px=40, config=StereoDepthConfig(matcher=matcher))
+    pairs = [_pair(disparity, seed) for seed, disparity in enumerate((3, 9, 5, 12))]
+    alone = [fusion.measure(*pair) for pair in pairs]
+    with ThreadPoolExecutor(2) as pool:
+        at_once = list(pool.map(lambda i: fusion.measure(*pairs[i % 4]), range(200)))
+    for i, measured in enumerate(at_once):
+        np.testing.assert_array_equal(measured, alone[i % 4])
 
 
 def test_unmeasured_pixels_take_the_network_shape_at_the_nearby_scale():

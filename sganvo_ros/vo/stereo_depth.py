@@ -39,6 +39,7 @@ No torch here: inputs and outputs are numpy arrays.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -135,7 +136,12 @@ class StereoDepthConfig:
 
 
 class StereoDepthFusion:
-    """One matcher for a fixed search range; :meth:`fuse` runs per frame."""
+    """One matcher for a fixed search range; :meth:`fuse` runs per frame.
+
+    Safe to call from several threads: an OpenCV matcher keeps its work buffers between
+    calls, so two matches at once on one matcher spoil each other, and the odometer matches
+    in whichever thread begins a frame, and again in the one that redoes it.
+    """
 
     def __init__(self, max_disparity_px: float, config: StereoDepthConfig | None = None) -> None:
         self.config = config or StereoDepthConfig()
@@ -143,6 +149,7 @@ class StereoDepthFusion:
         # Both matchers search a multiple of 16 pixels: the smallest that covers the range.
         self.search_px = max(16, int(math.ceil(max_disparity_px / 16.0)) * 16)
         self._matcher = _create_matcher(self.config, self.search_px)
+        self._matcher_lock = threading.Lock()
 
     def measure(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         """Return the matched disparity in pixels, ``[H, W]`` float32, NaN where nothing matched.
@@ -156,7 +163,9 @@ class StereoDepthFusion:
             )
             for image in (left, right)
         ]
-        disparity = self._matcher.compute(grey[0], grey[1])[:, pad:].astype(np.float32)
+        with self._matcher_lock:
+            matched = self._matcher.compute(grey[0], grey[1])
+        disparity = matched[:, pad:].astype(np.float32)
         disparity /= _SGBM_SCALE
         disparity[disparity < self.config.min_disparity_px] = np.nan
         config = self.config
