@@ -93,6 +93,11 @@
     ground_floor_texture: 2.0 # [live, 0..255] the rms horizontal gradient (grey levels a px)
                               # under which a match does not count against the floor; 0 =
                               # unmatched pixels only
+    ground_floor_alignment: false # [live] hold the alignment's untrusted matches at the
+                              # ground too (needs ground_floor and align_width 0): better
+                              # through pixels that integrate the light, as a real camera's,
+                              # worse through the benchmarks' one-ray renders
+                              # (docs/odometer_accuracy.md)
     try_last_motion: true     # [live] the refinement may start from the last frame's motion
                               # where it explains the images better than the network's
     refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under

@@ -66,6 +66,18 @@ def test_the_floor_holds_only_untrusted_pixels_below_the_horizon() -> None:
     assert np.array_equal(GroundFloor(plane, np.ones_like(below)).hold(obstacle), obstacle)
 
 
+def test_the_alignments_matches_are_held_and_the_unmatched_stay_unmatched() -> None:
+    plane = GroundPlane(0.0, 0.2, -0.2 * 64, 1.0)  # horizon at row 64
+    ground = plane.disparity((HEIGHT, WIDTH))
+    matches = np.full((HEIGHT, WIDTH), 0.5, np.float32)  # farther than the ground below 67
+    matches[:, :40] = np.nan
+    held = GroundFloor(plane, np.ones((HEIGHT, WIDTH), bool)).hold_matches(matches)
+    assert np.isnan(held[:, :40]).all()
+    below = (ground > 0.5)[:, 40:]
+    assert np.array_equal(held[:, 40:][below], ground[:, 40:][below])
+    assert np.array_equal(held[:, 40:][~below], matches[:, 40:][~below])
+
+
 def test_unmatched_pixels_and_matches_in_weak_texture_are_the_untrusted_ones() -> None:
     matches = ground_disparity(0.3)
     matches[100:, :200] = np.nan  # unmatched

@@ -247,6 +247,24 @@ def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(tm
         assert not nearer[: on.depth.shape[0] // 2].any()  # nothing above the horizon row
 
 
+def test_the_ground_floor_under_the_alignment_changes_the_motion_not_the_depth(tmp_path):
+    synthesize(tmp_path, "00", 4, seed=71, profile="random", rig=make_rig("realsense_d435"))
+    frames = list(KittiSequence(tmp_path, "00").frames())
+
+    def run(config):
+        odometer = Odometer(tiny_model(), config)
+        return [
+            odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in frames
+        ]
+
+    under, beside = run(OdometerConfig(ground_floor_alignment=True)), run(OdometerConfig())
+    for on, off in zip(under, beside, strict=True):
+        np.testing.assert_array_equal(on.depth, off.depth)
+    assert not np.allclose(under[-1].t_odom_cam, beside[-1].t_odom_cam, atol=1e-6)
+    with pytest.raises(ValueError, match="ground_floor_alignment.*align_width"):
+        OdometerConfig(ground_floor_alignment=True, align_width=832)
+
+
 def test_the_ground_floor_texture_is_checked():
     with pytest.raises(ValueError, match="ground_floor_texture must be"):
         OdometerConfig(ground_floor_texture=-1.0)

@@ -187,6 +187,15 @@ class NodeSettings:
             live=True,
         ),
     )
+    ground_floor_alignment: bool = field(
+        default=False,
+        **_doc(
+            "hold the alignment's untrusted matches at the ground floor too (needs "
+            "ground_floor and align_width 0); better through real pixels, worse through the "
+            "benchmarks' one-ray renders",
+            live=True,
+        ),
+    )
     try_last_motion: bool = field(
         default=True,
         **_doc("the refinement may start from the last frame's motion (sharp turns)", live=True),
@@ -462,6 +471,7 @@ class NodeSettings:
             stereo_prior_noise=self.stereo_prior_noise,
             ground_floor=self.ground_floor,
             ground_floor_texture=self.ground_floor_texture,
+            ground_floor_alignment=self.ground_floor_alignment,
             stereo_beside_network=self.pipelined_network,
             try_last_motion=self.try_last_motion,
             refine_on_measured=self.refine_on_measured,

@@ -157,3 +157,12 @@ class GroundFloor:
         ground = self.plane.disparity(disparity_px.shape)
         floored = self.untrusted & (ground > 0) & (disparity_px < ground)
         return np.where(floored, ground, disparity_px).astype(np.float32)
+
+    def hold_matches(self, measured_px: np.ndarray) -> np.ndarray:
+        """Return the matches (px, NaN = none) with the untrusted ones held at the ground's.
+
+        What :meth:`hold` does, to the matched pixels alone: the unmatched stay unmatched.
+        """
+        matched = np.isfinite(measured_px)
+        held = self.hold(np.where(matched, measured_px, 0.0))
+        return np.where(matched, held, np.nan).astype(np.float32)

@@ -205,7 +205,12 @@ class OdometerConfig:
     image at or before the ground wherever the match cannot be trusted: unmatched pixels and
     matches in a texture (rms horizontal gradient, grey levels a px) under
     ``ground_floor_texture`` (0 = unmatched pixels only); :mod:`sganvo_ros.vo.ground_floor`.
-    It too changes the depth image, not the motion. ``stereo_beside_network``: match the
+    It too changes the depth image, not the motion, unless ``ground_floor_alignment`` (off by
+    default; with ``ground_floor``) holds the alignment's matches at the ground by the same
+    rule, on the network's view (``align_width`` 0): through one ray a pixel, the benchmarks'
+    renderer, that costs the narrow pairs drift, and through pixels that integrate the light,
+    closer to a real camera, it gains 1.5 to 2.4 times (``docs/odometer_accuracy.md``,
+    "Through pixels that integrate the light"). ``stereo_beside_network``: match the
     pair in a thread of its own while the network runs (a second core: the frame is done
     sooner by the matcher's time, for the same result; off, the default, keeps the odometer
     on one thread, as the benchmarks time it).
@@ -235,6 +240,7 @@ class OdometerConfig:
     stereo_prior_noise: float = 0.15
     ground_floor: bool = True
     ground_floor_texture: float = 2.0
+    ground_floor_alignment: bool = False
     stereo_beside_network: bool = False
     input_fit: str = "crop"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
@@ -302,6 +308,11 @@ class OdometerConfig:
             "stereo_residual_reference": self.stereo_residual_reference,
             "covariance_scale": self.covariance_scale,
         }
+        if self.ground_floor_alignment and self.align_width != 0:
+            raise ValueError(
+                "ground_floor_alignment holds the matches on the network's view: set align_width "
+                f"to 0, got {self.align_width}"
+            )
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
@@ -642,6 +653,8 @@ class Odometer:
             if network_pass.stereo is not None:
                 measurement = network_pass.stereo.result()
                 measured_px = measurement.view_px
+                if self.config.ground_floor_alignment and measurement.floor is not None:
+                    measured_px = measurement.floor.hold_matches(measured_px)
                 measured = float(np.isfinite(measured_px).mean())
                 disparity = self._fuse_stereo(measurement, disparity)
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
