@@ -224,21 +224,26 @@ def test_stereo_depth_fusion_brings_the_depth_to_the_rendered_truth(tmp_path):
     assert abs_rel(dense) < 0.5 * abs_rel(OdometerConfig(stereo_depth=False))
 
 
-def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(tmp_path):
-    """A D435-like rig 0.3 m over a rendered road: the floor moves untrusted pixels nearer.
+@pytest.fixture(scope="module")
+def road_frames(tmp_path_factory) -> list:
+    """Four frames of a D435-like rig 0.3 m over a rendered road."""
+    root = tmp_path_factory.mktemp("road")
+    synthesize(root, "00", 4, seed=71, profile="random", rig=make_rig("realsense_d435"))
+    return list(KittiSequence(root, "00").frames())
+
+
+def _step_frames(config: OdometerConfig, frames: list) -> list:
+    odometer = Odometer(tiny_model(), config)
+    return [odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in frames]
+
+
+def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(road_frames):
+    """The floor moves untrusted pixels nearer.
 
     Only the depth image changes: the alignment runs under the matches as measured.
     """
-    synthesize(tmp_path, "00", 4, seed=71, profile="random", rig=make_rig("realsense_d435"))
-    frames = list(KittiSequence(tmp_path, "00").frames())
-
-    def run(config):
-        odometer = Odometer(tiny_model(), config)
-        return [
-            odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in frames
-        ]
-
-    floored, unfloored = run(OdometerConfig()), run(OdometerConfig(ground_floor=False))
+    floored = _step_frames(OdometerConfig(), road_frames)
+    unfloored = _step_frames(OdometerConfig(ground_floor=False), road_frames)
     for on, off in zip(floored, unfloored, strict=True):
         np.testing.assert_array_equal(on.t_odom_cam, off.t_odom_cam)
         assert np.all(on.depth <= off.depth * (1 + 1e-6))  # held before the ground, never beyond
@@ -247,17 +252,9 @@ def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(tm
         assert not nearer[: on.depth.shape[0] // 2].any()  # nothing above the horizon row
 
 
-def test_the_ground_floor_under_the_alignment_changes_the_motion_not_the_depth(tmp_path):
-    synthesize(tmp_path, "00", 4, seed=71, profile="random", rig=make_rig("realsense_d435"))
-    frames = list(KittiSequence(tmp_path, "00").frames())
-
-    def run(config):
-        odometer = Odometer(tiny_model(), config)
-        return [
-            odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in frames
-        ]
-
-    under, beside = run(OdometerConfig(ground_floor_alignment=True)), run(OdometerConfig())
+def test_the_ground_floor_under_the_alignment_changes_the_motion_not_the_depth(road_frames):
+    under = _step_frames(OdometerConfig(ground_floor_alignment=True), road_frames)
+    beside = _step_frames(OdometerConfig(), road_frames)
     for on, off in zip(under, beside, strict=True):
         np.testing.assert_array_equal(on.depth, off.depth)
     assert not np.allclose(under[-1].t_odom_cam, beside[-1].t_odom_cam, atol=1e-6)
