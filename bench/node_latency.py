@@ -9,19 +9,22 @@ per second counts odometry messages over the time they span. The odometer-only f
 
     .venv/bin/python bench/node_latency.py [--checkpoint C] [--rates 10 30] [--frames 100] \
         [--size 1241x376] [--encoding mono8] [--large-images-profile] [--waiting-pairs 1] \
-        [--pipelined-network false]
+        [--pipelined-network false] [--set torch_threads=2]
 
 ``--size`` renders the drive at that size (KITTI's full 1241x376, say), ``--encoding`` sends
 it as ``rgb8`` or ``mono8``, and ``--large-images-profile`` gives this process and
 ``vo_node`` ``config/fastdds_large_images.xml`` (README, "Big images over DDS").
 ``--waiting-pairs`` sets the node's mailbox and ``--pipelined-network`` whether its network
-runs in a thread of its own (default: the node's own).
+runs in a thread of its own (default: the node's own); ``--set NAME=VALUE`` sets any other
+node parameter (the value read as YAML).
 
 Each rate's row also says where the frames that gave no odometry went, from the node's own
 counters (``/diagnostics``) over that rate's frames: images that never reached the node (the
 transport), left images left without a right one (``dropped_unpaired``: pairing), pairs
 pushed out of the node's mailbox while the worker was busy (``dropped_busy``: the odometer
-too slow), and any other reason the node counted.
+too slow), and any other reason the node counted. The node's own processing time (network
+and alignment, from ``/diagnostics``) is printed beside the latency: the rest is DDS, decoding,
+pairing and waiting.
 
 Without ``--checkpoint`` the shipped model is used, or (not installed yet) a randomly
 initialised ``lite`` network, which takes the same time per frame.
@@ -39,6 +42,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import rclpy
+import yaml
 from machine import cpu_name
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
@@ -57,6 +61,14 @@ from sganvo_ros.ros.node_settings import bag_topic_parameters
 from sganvo_ros.ros.node_status import COUNTERS
 
 LARGE_IMAGES_PROFILE = Path(__file__).resolve().parents[1] / "config/fastdds_large_images.xml"
+
+
+def _parameter(text: str) -> tuple[str, object]:
+    """``NAME=VALUE`` -> ``(NAME, VALUE read as YAML)``."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise SystemExit(f"--set wants NAME=VALUE, got {text!r}")
+    return name, yaml.safe_load(value)
 
 
 def _checkpoint(path: str, work: Path) -> tuple[Path, str]:
@@ -220,7 +232,15 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="vo_node's pipelined_network (its default)",
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="another vo_node parameter (repeatable), e.g. torch_threads=2",
+    )
     args = parser.parse_args(argv)
+    overrides = dict(_parameter(text) for text in args.set)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if args.large_images_profile:  # before this process's DDS participant starts
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LARGE_IMAGES_PROFILE)
@@ -237,6 +257,7 @@ def main(argv: list[str] | None = None) -> int:
             parameters["waiting_pairs"] = args.waiting_pairs
         if args.pipelined_network is not None:
             parameters["pipelined_network"] = args.pipelined_network == "true"
+        parameters.update(overrides)
         node = start_vo_node(parameters, work / "node.log")
         try:
             sender = StereoSender(
@@ -245,16 +266,19 @@ def main(argv: list[str] | None = None) -> int:
             sender.wait_for_node()
             measure_node(sender, recorder, 10.0, 20)  # warm-up: first steps are slower
             results = [measure_node(sender, recorder, r, args.frames) for r in args.rates]
+            node_status = recorder.status()
         finally:
             stop_vo_node(node)
             recorder.close()
-        threads = max(1, (os.cpu_count() or 1) - 1)  # vo_node's default torch_threads
+        # vo_node's torch_threads (0: all cores but one)
+        threads = int(overrides.get("torch_threads", 0)) or max(1, (os.cpu_count() or 1) - 1)
         odometer_mean, odometer_p95 = measure_odometer(checkpoint, frames, threads)
     machine = f"{cpu_name()}, {os.cpu_count()} cores"
     transport = "fastdds_large_images.xml" if args.large_images_profile else "Fast DDS defaults"
     waiting = "" if args.waiting_pairs is None else f", waiting_pairs {args.waiting_pairs}"
     if args.pipelined_network is not None:
         waiting += f", pipelined_network {args.pipelined_network}"
+    waiting += "".join(f", {name} {value}" for name, value in overrides.items())
     print(
         f"vo_node over DDS, {args.size} {args.encoding} stereo, {transport}{waiting}, {label}, "
         f"on {machine}\n"
@@ -268,7 +292,12 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['p50']:.1f} ms | {r['p95']:.1f} ms | {where} |"
         )
     print(
-        f"\nodometer alone ({threads} torch thread{'s' if threads > 1 else ''}): "
+        f"\nvo_node's own processing (network and alignment, its last 200 frames): "
+        f"{float(node_status['processing_ms_mean']):.1f} ms mean, "
+        f"{float(node_status['processing_ms_p95']):.1f} ms p95"
+    )
+    print(
+        f"odometer alone ({threads} torch thread{'s' if threads > 1 else ''}): "
         f"{odometer_mean:.1f} ms mean, {odometer_p95:.1f} ms p95 per frame "
         f"({1e3 / odometer_mean:.1f} frames/s)"
     )

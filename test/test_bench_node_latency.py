@@ -3,6 +3,8 @@
 import sys
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 import node_latency  # noqa: E402
 
@@ -28,3 +30,14 @@ def test_nothing_lost_is_an_empty_transport_count():
     counts = {"received_left": 50, "received_right": 50, "dropped_busy": 0}
     after = {"received_left": 150, "received_right": 150, "dropped_busy": 0}
     assert node_latency.losses(100, counts, after) == {"transport": 0}
+
+
+def test_a_node_parameter_is_set_by_name_with_its_value_read_as_yaml():
+    assert node_latency._parameter("torch_threads=2") == ("torch_threads", 2)
+    assert node_latency._parameter("qos_reliability=reliable") == ("qos_reliability", "reliable")
+    assert node_latency._parameter("publish_depth=false") == ("publish_depth", False)
+
+
+def test_a_parameter_without_a_value_is_a_one_line_error():
+    with pytest.raises(SystemExit, match="NAME=VALUE"):
+        node_latency._parameter("torch_threads")

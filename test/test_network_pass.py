@@ -99,16 +99,61 @@ def test_a_reconfiguration_between_begin_and_finish_applies_to_the_frame():
     _same(estimates, expected)
 
 
-def test_begin_in_one_thread_and_finish_in_another_give_the_stepped_trajectory():
+@pytest.mark.parametrize("ahead", [False, True])
+def test_begin_in_one_thread_and_finish_in_another_give_the_stepped_trajectory(ahead):
     odometer = Odometer(tiny_model(), CONFIG)
     handoff: queue.Queue = queue.Queue(maxsize=1)
 
     def begin_all() -> None:
         for i in range(len(FRAMES)):
             handoff.put(odometer.begin(*_frame(i)))
+            if ahead:  # as the node's network thread does once it has handed a frame on
+                odometer.prepare_next()
 
     thread = threading.Thread(target=begin_all)
     thread.start()
     estimates = [odometer.finish(handoff.get(timeout=30)) for _ in FRAMES]
     thread.join(timeout=30)
     _same(estimates, _stepped(range(len(FRAMES))))
+
+
+def test_the_recurrence_run_ahead_between_frames_gives_the_stepped_trajectory():
+    odometer = Odometer(tiny_model(), CONFIG)
+    estimates = []
+    for i in range(len(FRAMES)):
+        estimates.append(odometer.step(*_frame(i)))
+        odometer.prepare_next()
+    _same(estimates, _stepped(range(len(FRAMES))))
+
+
+def test_a_frame_run_ahead_does_not_run_its_network_passes_again():
+    odometer = Odometer(tiny_model(), CONFIG)
+    odometer.step(*_frame(0))
+    odometer.prepare_next()
+    calls = {"top_down": 0, "bottom_up": 0}
+    for name in calls:
+        original = getattr(odometer.model, name)
+
+        def counted(*args, _name=name, _original=original, **kwargs):
+            calls[_name] += 1
+            return _original(*args, **kwargs)
+
+        setattr(odometer.model, name, counted)
+    odometer.step(*_frame(1))  # its ConvLSTM states were made ahead
+    assert calls == {"top_down": 0, "bottom_up": 0}
+    odometer.step(*_frame(2))  # not run ahead: made when it begins, once each
+    assert calls == {"top_down": 1, "bottom_up": 1}
+
+
+def test_two_threads_asking_for_the_recurrence_ahead_get_one_result():
+    odometer = Odometer(tiny_model(), CONFIG)
+    pending = odometer.begin(*_frame(0)).ahead
+    results: list = []
+    threads = [
+        threading.Thread(target=lambda: results.append(pending.hidden(False))) for _ in range(4)
+    ]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=30)
+    assert len(results) == 4 and all(r is results[0] for r in results)

@@ -16,6 +16,7 @@ that (reversal correlation -0.94), version 2.3 reads the motion. Skipped when ``
 still, and report a covariance that matches its error through a robot rig.
 """
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -114,14 +115,13 @@ def test_a_camera_that_reverses_from_the_start_is_followed(drive_10, monkeypatch
     starts = range(2, FRAMES, 15)  # 20 first steps backwards, each from a fresh odometer
     errors = [_first_step_backwards(odometer, drive_10, later) for later in starts]
     assert max(errors) < 0.05, errors
-    network_step = odometer.model.step
+    generate = odometer.model.generate  # the part of a network step that gives the motion
 
     def the_wrong_way(*args, **kwargs):
-        out, state = network_step(*args, **kwargs)
-        out.t_prev_cur = torch.linalg.inv(out.t_prev_cur)
-        return out, state
+        out = generate(*args, **kwargs)
+        return replace(out, t_prev_cur=torch.linalg.inv(out.t_prev_cur))
 
-    monkeypatch.setattr(odometer.model, "step", the_wrong_way)
+    monkeypatch.setattr(odometer.model, "generate", the_wrong_way)
     misled = [_first_step_backwards(odometer, drive_10, later) for later in starts]
     assert max(misled) < 0.05, misled
     monkeypatch.setattr(odometer_module, "_starts_without_a_last_motion", lambda start: [])

@@ -52,17 +52,20 @@ def make_checkpoint(path: Path, seed: int = 0) -> Path:
 
 
 def poison_model(model: SGANVO, on_call: int) -> None:
-    """Make the ``on_call``-th ``model.step`` (from 0) return a NaN motion, as bad weights do."""
-    step, calls = model.step, {"n": 0}
+    """Make the ``on_call``-th ``model.generate`` (from 0) give a NaN motion, as bad weights do.
+
+    ``generate`` is the part of a network step the odometer reads a frame's motion from.
+    """
+    generate, calls = model.generate, {"n": 0}
 
     def poisoned(*args, **kwargs):
-        out, state = step(*args, **kwargs)
+        out = generate(*args, **kwargs)
         calls["n"] += 1
         if calls["n"] - 1 == on_call:
             out.t_prev_cur.fill_(float("nan"))
-        return out, state
+        return out
 
-    model.step = poisoned
+    model.generate = poisoned
 
 
 def texture_frames(count: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:

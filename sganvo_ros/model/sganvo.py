@@ -4,7 +4,9 @@ One time step follows the paper's eq. (1) and Section II: first a top-down pass 
 ``R^L ... R^0`` from ``E^l_{t-1}``, ``R^l_{t-1}`` and the up-sampled ``R^{l+1}_t``; then the
 bottom layer estimates depth and motion from ``R^0_t`` and reconstructs ``I_t`` from
 ``I_{t-1}``, and a bottom-up pass computes ``E^0_t, A^1_t, A_hat^1_t, E^1_t, ...``.
-The state is passed in and out explicitly, so the node and the trainer own it.
+The state is passed in and out explicitly, so the node and the trainer own it. The three
+passes are methods of their own: a frame's depth and motion need only the middle one, once
+the top-down pass is done, and inference runs the other two between frames.
 """
 
 from __future__ import annotations
@@ -40,6 +42,21 @@ class SGANVOState:
             errors=[e.detach() for e in self.errors],
             previous_image=None if self.previous_image is None else self.previous_image.detach(),
         )
+
+
+@dataclass
+class GeneratedFrame:
+    """What the bottom layer's generators give for one frame: all inference reads of a step.
+
+    ``previous``: the image the motion starts from (the frame itself on the first step).
+    """
+
+    disparities: list[torch.Tensor]
+    right_disparities: list[torch.Tensor] | None
+    depth: torch.Tensor
+    pose_vec: torch.Tensor
+    t_prev_cur: torch.Tensor
+    previous: torch.Tensor
 
 
 @dataclass
@@ -125,13 +142,23 @@ class SGANVO(nn.Module):
         """Run one time step on ``left`` (and ``right`` for the stereo losses).
 
         ``finest_only``: ``disparities`` holds the finest scale alone, which is all inference
-        reads (the multi-scale losses need the others); nothing else changes.
+        reads (the multi-scale losses need the others); nothing else changes. The step is
+        :meth:`top_down`, :meth:`generate` and :meth:`bottom_up` in turn.
         """
         baseline = self._check_inputs(left, state, intrinsics, baseline, right)
-        cfg = self.config
-        batch, _, height, width = left.shape
+        hidden = self.top_down(state)
+        generated = self.generate(
+            left, hidden, state.previous_image, intrinsics, baseline, right, finest_only
+        )
+        return self.bottom_up(left, generated, intrinsics, hidden)
 
-        # Top-down pass (eq. 1): R^l_t = ConvLSTM(E^l_{t-1}, R^l_{t-1}, UpSample(R^{l+1}_t)).
+    def top_down(self, state: SGANVOState) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Eq. (1): ``R^l_t = ConvLSTM(E^l_{t-1}, R^l_{t-1}, UpSample(R^{l+1}_t))``, top first.
+
+        It reads the state after ``t-1`` alone, no image of frame ``t``, so inference may
+        run it before that frame arrives (:mod:`sganvo_ros.vo.network_pass`).
+        """
+        cfg = self.config
         top_down: list[tuple[torch.Tensor, torch.Tensor]] = []
         for layer in reversed(range(cfg.num_layers + 1)):
             h_prev, c_prev = state.hidden[layer]
@@ -143,11 +170,25 @@ class SGANVO(nn.Module):
                 above = top_down[-1][0]
                 inputs.append(F.interpolate(above, size=h_prev.shape[-2:], mode="nearest"))
             top_down.append(self.cells[layer](torch.cat(inputs, dim=1), (h_prev, c_prev)))
-        hidden = top_down[::-1]
+        return top_down[::-1]
 
-        # Bottom layer generator: depth, ego-motion and the view reconstructor.
+    def generate(
+        self,
+        left: torch.Tensor,
+        hidden: list[tuple[torch.Tensor, torch.Tensor]],
+        previous_image: torch.Tensor | None,
+        intrinsics: torch.Tensor,
+        baseline: torch.Tensor,
+        right: torch.Tensor | None = None,
+        finest_only: bool = False,
+    ) -> GeneratedFrame:
+        """Run the bottom layer's generators on frame ``t``: its depth and motion from ``t-1``.
+
+        ``hidden``: :meth:`top_down`'s states for this frame; ``baseline``: ``[B]`` metres.
+        """
+        batch, _, height, width = left.shape
         r0 = hidden[0][0]
-        if cfg.r0_scale > 1:
+        if self.config.r0_scale > 1:
             r0 = F.interpolate(r0, size=(height, width), mode="bilinear", align_corners=False)
         disparities = self.depth_net(left, r0, finest_only)
         right_disparities = None if right is None else self.depth_net(right, r0, finest_only)
@@ -155,31 +196,50 @@ class SGANVO(nn.Module):
         depth = geometry.disparity_to_depth(
             disparities[0] * width, fx, baseline.reshape(batch, 1, 1, 1)
         )
-        if state.previous_image is None:
+        if previous_image is None:
             # The first frame is its own previous frame: the motion is the identity.
             previous = left
             pose_vec = left.new_zeros(batch, 6)
         else:
-            previous = state.previous_image
+            previous = previous_image
             pose_vec = self.pose_net(previous, left, r0)
-        t_prev_cur = geometry.pose_vec_to_mat(pose_vec)
-        reconstruction, valid = geometry.inverse_warp(previous, depth, t_prev_cur, intrinsics)
+        return GeneratedFrame(
+            disparities=disparities,
+            right_disparities=right_disparities,
+            depth=depth,
+            pose_vec=pose_vec,
+            t_prev_cur=geometry.pose_vec_to_mat(pose_vec),
+            previous=previous,
+        )
 
-        # Bottom-up pass: E^0_t, then A^l_t, A_hat^l_t and E^l_t for the higher layers.
+    def bottom_up(
+        self,
+        left: torch.Tensor,
+        generated: GeneratedFrame,
+        intrinsics: torch.Tensor,
+        hidden: list[tuple[torch.Tensor, torch.Tensor]],
+    ) -> tuple[StepOutput, SGANVOState]:
+        """Reconstruct ``I_t`` and compute ``E^0_t, A^1_t, A_hat^1_t, E^1_t, ...``.
+
+        Only the next step reads the errors it makes, never this frame's depth or motion.
+        """
+        reconstruction, valid = geometry.inverse_warp(
+            generated.previous, generated.depth, generated.t_prev_cur, intrinsics
+        )
         targets = [left]
         predictions = [reconstruction]
         errors = [error_unit(left, reconstruction)]
-        for layer in range(1, cfg.num_layers + 1):
+        for layer in range(1, self.config.num_layers + 1):
             targets.append(self.a_units[layer - 1](errors[-1]))
             predictions.append(self.a_hat_units[layer - 1](hidden[layer][0]))
             errors.append(error_unit(targets[-1], predictions[-1]))
 
         output = StepOutput(
-            disparities=disparities,
-            right_disparities=right_disparities,
-            depth=depth,
-            pose_vec=pose_vec,
-            t_prev_cur=t_prev_cur,
+            disparities=generated.disparities,
+            right_disparities=generated.right_disparities,
+            depth=generated.depth,
+            pose_vec=generated.pose_vec,
+            t_prev_cur=generated.t_prev_cur,
             reconstruction=reconstruction,
             valid_mask=valid,
             targets=targets,

@@ -349,6 +349,8 @@ class VoNode(Node):
                     break
                 except queue.Full:
                     continue
+            # what the next pair's network needs of this one, before that pair comes
+            self._kept_alive(self.odometer.prepare_next)
 
     def _begin(self, frame: _Frame) -> NetworkPass | None:
         try:
@@ -416,6 +418,8 @@ class VoNode(Node):
             self._publish(frame, estimate)
         # The frame first: a status published in between never counts a loss it cannot show.
         self._status.processed(network_seconds + time.perf_counter() - start, estimate)
+        if not self._pipelined:  # else the network thread runs it
+            self._kept_alive(self.odometer.prepare_next)
         if estimate.tracking_lost:
             self._reject(
                 "lost_frames",

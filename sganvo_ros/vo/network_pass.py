@@ -18,10 +18,18 @@ the same trajectory as one stepped frame by frame, to the bit.
 The stereo matching of a frame, and the ground fitted to its matches, need its fitted images
 alone, so a pass also carries them, made in a thread of their own while the network runs
 (``stereo_beside_network``).
+
+Of a network step itself only the generators (the depth and the motion) need the new frame.
+The bottom-up pass that makes a frame's error images, and the top-down pass that turns them
+into the next frame's ConvLSTM states, need nothing the next frame brings. A recurrence
+therefore finishes itself on demand (:class:`RecurrenceAhead`), and the node asks for it
+between frames (``Odometer.prepare_next``): a frame then waits for its generators alone.
 """
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Protocol
@@ -29,7 +37,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from sganvo_ros.model.sganvo import SGANVOState, StepOutput
+from sganvo_ros.model.sganvo import SGANVO, GeneratedFrame, SGANVOState
 from sganvo_ros.vo.alignment_view import AlignmentView
 from sganvo_ros.vo.ground_floor import GroundFloor
 from sganvo_ros.vo.network_input import InputFit
@@ -53,16 +61,58 @@ class StereoResult(Protocol):
     def result(self) -> StereoMeasurement: ...
 
 
+Hidden = list[tuple[torch.Tensor, torch.Tensor]]  # (h, c) of each R^l
+
+
+class RecurrenceAhead:
+    """The network's state after a frame, and the next frame's ConvLSTM states, made once.
+
+    Whichever thread asks first computes (the bottom-up pass ``state``, then the top-down
+    pass of the next frame), under a lock, so the node's threads never do it twice; the
+    same tensors come out whoever asks, so the trajectory does not depend on who did.
+    """
+
+    def __init__(self, model: SGANVO, state: Callable[[], SGANVOState] | SGANVOState) -> None:
+        self._model = model
+        self._make_state = state if callable(state) else None
+        self._state = None if callable(state) else state
+        self._hidden: dict[bool, Hidden] = {}
+        self._lock = threading.Lock()
+
+    def state(self) -> SGANVOState:
+        """Return the recurrent state after the frame (its error images and hidden states)."""
+        with self._lock:
+            return self._state_locked()
+
+    def hidden(self, reset: bool) -> Hidden:
+        """Return the next frame's ``R^l``: the top-down pass of the state, zeroed if ``reset``."""
+        with self._lock:
+            if reset not in self._hidden:
+                state = self._state_locked()
+                with torch.inference_mode():
+                    start = self._model.reset_hidden(state) if reset else state
+                    self._hidden[reset] = self._model.top_down(start)
+            return self._hidden[reset]
+
+    def _state_locked(self) -> SGANVOState:
+        if self._state is None:
+            with torch.inference_mode():
+                self._state = self._make_state().detach()
+            self._make_state = None
+        return self._state
+
+
 @dataclass(frozen=True)
 class Recurrence:
     """Where the network's recurrence stands after some frame.
 
+    ``ahead``: its state and the next frame's ConvLSTM states, made on demand;
     ``frames_in_window``: frames since the reset policy last zeroed the state;
     ``stamp_ns``: that frame's stamp (None: no frame since ``reset()``); ``identity``: names
     this recurrence, so a pass knows whether it continued the one that was kept.
     """
 
-    state: SGANVOState
+    ahead: RecurrenceAhead
     frames_in_window: int
     stamp_ns: int | None
     identity: int
@@ -89,8 +139,9 @@ class NetworkPass:
     intrinsics; ``left_t``/``right_t``: the fitted images as the network's tensors;
     ``baseline``: the one used, in metres; ``hidden_reset``: the reset policy zeroed the
     state before this frame; ``first``: no frame came before it since ``reset()``;
-    ``after``: the identity of the recurrence it continued; ``seconds``: how long the step
-    took.
+    ``after``: the identity of the recurrence it continued; ``output``: the generators'
+    depth and motion; ``ahead``: the recurrence after this frame, made on demand;
+    ``seconds``: how long the step took.
     """
 
     inputs: FrameInputs
@@ -104,8 +155,8 @@ class NetworkPass:
     baseline: float
     hidden_reset: bool
     first: bool
-    output: StepOutput
-    state: SGANVOState
+    output: GeneratedFrame
+    ahead: RecurrenceAhead
     frames_in_window: int  # after this frame, if it is kept
     seconds: float
     # the identity of the recurrence after this frame, once begin() made it the head; None
@@ -114,6 +165,4 @@ class NetworkPass:
 
     def recurrence(self, identity: int) -> Recurrence:
         """Return the recurrence after this frame, were it kept."""
-        return Recurrence(
-            self.state.detach(), self.frames_in_window, int(self.inputs.stamp_ns), identity
-        )
+        return Recurrence(self.ahead, self.frames_in_window, int(self.inputs.stamp_ns), identity)

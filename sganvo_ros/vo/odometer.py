@@ -64,7 +64,7 @@ from sganvo_ros.geometry import (
     mat_to_pose_vec,
     pose_vec_to_mat,
 )
-from sganvo_ros.model import SGANVO
+from sganvo_ros.model import SGANVO, SGANVOState
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 from sganvo_ros.vo.alignment_view import AlignmentView, alignment_fit, shrink_disparity
 from sganvo_ros.vo.covariance import (
@@ -84,7 +84,13 @@ from sganvo_ros.vo.motion_refinement import (
     refine_motion,
 )
 from sganvo_ros.vo.network_input import InputFit, check_input_fit
-from sganvo_ros.vo.network_pass import FrameInputs, NetworkPass, Recurrence, StereoMeasurement
+from sganvo_ros.vo.network_pass import (
+    FrameInputs,
+    NetworkPass,
+    Recurrence,
+    RecurrenceAhead,
+    StereoMeasurement,
+)
 from sganvo_ros.vo.stereo_depth import (
     AUTO_BLOCK_MIN_FX_BASELINE_PX,
     AUTO_MATCHER,
@@ -515,7 +521,8 @@ class Odometer:
         state = self.model.initial_state(1, device=self.device, dtype=torch.float32)
         with self._recurrence_lock:
             # the recurrence of the last kept frame, and the one the next begin() continues
-            self._kept = Recurrence(state, 0, None, next(self._identities))
+            ahead = RecurrenceAhead(self.model, state)
+            self._kept = Recurrence(ahead, 0, None, next(self._identities))
             self._head = self._kept
         self._pose = np.eye(4)
         self._network_pose = np.eye(4)
@@ -579,6 +586,22 @@ class Odometer:
                 network_pass.identity = self._head.identity
         return network_pass
 
+    def prepare_next(self) -> None:
+        """Run now what the next frame's network step needs of this one, between frames.
+
+        The bottom-up pass of the frame begun last and the next frame's top-down pass need no
+        image of the next frame (:mod:`sganvo_ros.vo.network_pass`): the node calls this once a
+        frame is handed on, so the next one waits for its generators alone. Optional: what
+        was not run ahead runs when the next frame begins, to the same result.
+        """
+        with self._recurrence_lock:
+            head = self._head
+        head.ahead.hidden(self._resets_after(head.frames_in_window))
+
+    def _resets_after(self, frames_in_window: int) -> bool:
+        """Whether the reset policy zeroes the state before the frame after this many."""
+        return self.reset_every > 0 and frames_in_window == self.reset_every
+
     def _network_pass(self, inputs: FrameInputs, recurrence: Recurrence) -> NetworkPass:
         """Fit the frame to the network's size and run the network after ``recurrence``."""
         start = time.perf_counter()
@@ -601,17 +624,19 @@ class Odometer:
             else:
                 stereo = _Done(*job)
         frames = recurrence.frames_in_window
-        hidden_reset = self.reset_every > 0 and frames == self.reset_every
-        state = recurrence.state
+        hidden_reset = self._resets_after(frames)
         with torch.inference_mode():
+            hidden = recurrence.ahead.hidden(hidden_reset)  # made ahead by prepare_next()
+            previous_image = recurrence.ahead.state().previous_image
             baseline_t = torch.tensor([base], dtype=torch.float32, device=self.device)
-            output, state = self.model.step(
-                left_t,
-                self.model.reset_hidden(state) if hidden_reset else state,
-                k_net[None],
-                baseline_t,
-                finest_only=True,
+            output = self.model.generate(
+                left_t, hidden, previous_image, k_net[None], baseline_t, finest_only=True
             )
+        model = self.model
+
+        def state_after() -> SGANVOState:
+            return model.bottom_up(left_t, output, k_net[None], hidden)[1]
+
         return NetworkPass(
             inputs=inputs,
             after=recurrence.identity,
@@ -625,7 +650,7 @@ class Odometer:
             hidden_reset=hidden_reset,
             first=recurrence.stamp_ns is None,
             output=output,
-            state=state,
+            ahead=RecurrenceAhead(model, state_after),
             frames_in_window=1 if hidden_reset else frames + 1,
             seconds=time.perf_counter() - start,
         )
