@@ -2,9 +2,16 @@
 
 Runs the shipped model through the ``Odometer`` over one synthetic drive with each inference
 configuration in turn, in this one process and on the same frames (decoded once), and prints
-a markdown table of per-frame time (mean, p95; the ``step`` call only) and, from the drive's
-ground truth, t_rel, r_rel (they need drives of over 100 m), ATE and depth Abs Rel. The
-first row is the baseline: the network alone, as the paper runs it.
+a markdown table of per-frame time and, from the drive's ground truth, t_rel, r_rel (they
+need drives of over 100 m), ATE and depth Abs Rel. The first row is the baseline: the
+network alone, as the paper runs it.
+
+Time, one frame after the other on one thread: ``frame`` is the ``step`` call, what a frame
+waits for from its images to its estimate (mean, p95); ``ahead`` is
+``Odometer.prepare_next`` after it, the network's work for the next frame that needs no new
+image, which the node runs between frames; ``work`` is the two together, what bounds the
+frame rate of one thread. The row "nothing run ahead" is the default with every frame's
+whole network step inside its ``step``, as before ``prepare_next``.
 
     .venv/bin/python bench/odometer_stages.py [--frames 300] [--threads 1] [--trajectory POSES]
 
@@ -80,7 +87,9 @@ STAGES = {
     "the node's default, twenty steps at full size": OdometerConfig(
         refine_full_size_iterations=-1
     ),
+    "the node's default, nothing run ahead (before)": OdometerConfig(),
 }
+NOT_AHEAD = {"the node's default, nothing run ahead (before)"}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -106,13 +115,17 @@ def main(argv: list[str] | None = None) -> None:
     for name, config in STAGES.items():
         odometer = Odometer.from_checkpoint(checkpoint, config=config)
         depth_scores = DepthEvaluation(DepthEvalConfig())
-        poses, seconds = [], []
+        poses, seconds, ahead_seconds = [], [], []
         for frame, depth in zip(frames, truth, strict=True):
             start = time.perf_counter()
             estimate = odometer.step(
                 frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
             )
             seconds.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            if name not in NOT_AHEAD:
+                odometer.prepare_next()
+            ahead_seconds.append(time.perf_counter() - start)
             poses.append(estimate.t_odom_cam)
             seen = cropped(depth, estimate.input_crop)
             scored = evaluate_depth_map(seen, estimate.depth, depth_scores.config)
@@ -123,11 +136,14 @@ def main(argv: list[str] | None = None) -> None:
         matched = match_trajectories(numbers, gt, numbers, np.stack(poses), name=name)
         odometry = evaluate_matched(matched, OdometryEvalConfig(alignment="none")).metrics()
         ms = 1000.0 * np.asarray(seconds[1:])
+        ahead_ms = 1000.0 * np.asarray(ahead_seconds[1:])
         rows.append(
             (
                 name,
                 ms.mean(),
                 np.percentile(ms, 95),
+                ahead_ms.mean(),
+                (ms + ahead_ms).mean(),
                 odometry["t_rel_percent"],
                 odometry["r_rel_deg_per_100m"],
                 odometry["ate_m"],
@@ -139,9 +155,12 @@ def main(argv: list[str] | None = None) -> None:
         f"{len(frames)} frames at 416x128, {args.threads} thread(s), {cpu_name()}, "
         f"torch {torch.__version__}, {checkpoint.name}\n"
     )
-    print("| odometer | ms mean | ms p95 | t_rel % | r_rel deg/100m | ATE m | Abs Rel |")
-    print("|---|---|---|---|---|---|---|")
-    formats = (".1f", ".1f", ".2f", ".2f", ".2f", ".3f")
+    print(
+        "| odometer | frame ms mean | frame ms p95 | ahead ms mean | work ms mean "
+        "| t_rel % | r_rel deg/100m | ATE m | Abs Rel |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    formats = (".1f", ".1f", ".1f", ".1f", ".2f", ".2f", ".2f", ".3f")
     for name, *values in rows:
         cells = ["-" if v is None else format(v, f) for v, f in zip(values, formats, strict=True)]
         print(f"| {name} | {' | '.join(cells)} |")

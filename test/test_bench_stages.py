@@ -17,5 +17,6 @@ def test_every_stage_gets_a_row_of_finite_figures(tmp_path, capsys):
     assert [row.split(" | ")[0][2:] for row in body] == list(odometer_stages.STAGES)
     for row in body:
         cells = row.strip("| ").split(" | ")[1:]
-        ms_mean, ms_p95, ate, abs_rel = (float(cells[i]) for i in (0, 1, 4, 5))
+        ms_mean, ms_p95, ahead, work, ate, abs_rel = (float(cells[i]) for i in (0, 1, 2, 3, 6, 7))
         assert 0 < ms_mean <= ms_p95 and ate >= 0 and 0 < abs_rel < 10
+        assert ahead >= 0 and work >= ms_mean - 0.1  # the work is the frame's and what ran ahead
