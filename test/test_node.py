@@ -137,7 +137,11 @@ def test_outputs_carry_the_left_stamp_and_match_the_offline_odometer(
     )
     assert len(node._threads) == (2 if pipelined_network else 1)
     assert node.odometer.config.stereo_beside_network is pipelined_network
+    prepared, prepare_next = [], node.odometer.prepare_next
+    node.odometer.prepare_next = lambda: prepared.append(prepare_next())
     send_and_wait(driver, recorder, range(5))
+    # the next pair's network work that needs no new image ran between pairs, once each
+    wait_until(lambda: len(prepared) == 5, WAIT, "the recurrence run ahead")
     wait_until(lambda: recorder.count("depth_info") >= 5, WAIT, "depth camera_info")
     odometry = recorder.get("odom")
     stamps = [START_NS + i * PERIOD_NS for i in range(5)]
