@@ -96,8 +96,8 @@
     ground_floor_alignment: false # [live] hold the alignment's untrusted matches at the
                               # ground too (needs ground_floor and align_width 0): better
                               # through pixels that integrate the light, as a real camera's,
-                              # worse through the benchmarks' one-ray renders
-                              # (docs/odometer_accuracy.md)
+                              # worse through the benchmarks' one-ray renders: true for a
+                              # real narrow pair (docs/odometer_accuracy.md)
     try_last_motion: true     # [live] the refinement may start from the last frame's motion
                               # where it explains the images better than the network's
     refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under
