@@ -120,6 +120,7 @@ def _plane_output(disparity: float) -> StepOutput:
         depth=FX * BASELINE / (disp * 96),
         pose_vec=torch.zeros(1, 6),
         t_prev_cur=torch.eye(4)[None],
+        previous=plane_window(1)[0][:, 0],
         reconstruction=plane_window(1)[0][:, 0],
         valid_mask=torch.ones(1, 1, 32, 96),
         targets=[torch.zeros(1, 3, 32, 96)],

@@ -60,14 +60,12 @@ class GeneratedFrame:
 
 
 @dataclass
-class StepOutput:
-    """Everything one step estimates; the losses read the lists, the node the depth and pose."""
+class StepOutput(GeneratedFrame):
+    """Everything one step estimates: the generators' frame and what the bottom-up pass made.
 
-    disparities: list[torch.Tensor]
-    right_disparities: list[torch.Tensor] | None
-    depth: torch.Tensor
-    pose_vec: torch.Tensor
-    t_prev_cur: torch.Tensor
+    The losses read the lists; inference reads the generated frame alone.
+    """
+
     reconstruction: torch.Tensor
     valid_mask: torch.Tensor
     targets: list[torch.Tensor]
@@ -235,11 +233,7 @@ class SGANVO(nn.Module):
             errors.append(error_unit(targets[-1], predictions[-1]))
 
         output = StepOutput(
-            disparities=generated.disparities,
-            right_disparities=generated.right_disparities,
-            depth=generated.depth,
-            pose_vec=generated.pose_vec,
-            t_prev_cur=generated.t_prev_cur,
+            **vars(generated),
             reconstruction=reconstruction,
             valid_mask=valid,
             targets=targets,
