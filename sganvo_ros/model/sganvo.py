@@ -25,13 +25,14 @@ from sganvo_ros.model.pose_net import PoseNet
 
 # The generator's parts, by attribute name: what ``sganvo-train``'s ``optim.frozen`` may name.
 GENERATOR_PARTS = ("cells", "a_units", "a_hat_units", "depth_net", "pose_net")
+Hidden = list[tuple[torch.Tensor, torch.Tensor]]  # (h, c) of each R^l, bottom first
 
 
 @dataclass
 class SGANVOState:
     """Recurrent state between steps: ``(h, c)`` of each ``R^l``, ``E^l_{t-1}``, ``I_{t-1}``."""
 
-    hidden: list[tuple[torch.Tensor, torch.Tensor]]
+    hidden: Hidden
     errors: list[torch.Tensor]
     previous_image: torch.Tensor | None
 
@@ -150,14 +151,14 @@ class SGANVO(nn.Module):
         )
         return self.bottom_up(left, generated, intrinsics, hidden)
 
-    def top_down(self, state: SGANVOState) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    def top_down(self, state: SGANVOState) -> Hidden:
         """Eq. (1): ``R^l_t = ConvLSTM(E^l_{t-1}, R^l_{t-1}, UpSample(R^{l+1}_t))``, top first.
 
         It reads the state after ``t-1`` alone, no image of frame ``t``, so inference may
         run it before that frame arrives (:mod:`sganvo_ros.vo.network_pass`).
         """
         cfg = self.config
-        top_down: list[tuple[torch.Tensor, torch.Tensor]] = []
+        top_down: Hidden = []  # top first here, turned bottom first below
         for layer in reversed(range(cfg.num_layers + 1)):
             h_prev, c_prev = state.hidden[layer]
             error = state.errors[layer]
@@ -173,7 +174,7 @@ class SGANVO(nn.Module):
     def generate(
         self,
         left: torch.Tensor,
-        hidden: list[tuple[torch.Tensor, torch.Tensor]],
+        hidden: Hidden,
         previous_image: torch.Tensor | None,
         intrinsics: torch.Tensor,
         baseline: torch.Tensor,
@@ -215,7 +216,7 @@ class SGANVO(nn.Module):
         left: torch.Tensor,
         generated: GeneratedFrame,
         intrinsics: torch.Tensor,
-        hidden: list[tuple[torch.Tensor, torch.Tensor]],
+        hidden: Hidden,
     ) -> tuple[StepOutput, SGANVOState]:
         """Reconstruct ``I_t`` and compute ``E^0_t, A^1_t, A_hat^1_t, E^1_t, ...``.
 

@@ -37,7 +37,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from sganvo_ros.model.sganvo import SGANVO, GeneratedFrame, SGANVOState
+from sganvo_ros.model.sganvo import SGANVO, GeneratedFrame, Hidden, SGANVOState
 from sganvo_ros.vo.alignment_view import AlignmentView
 from sganvo_ros.vo.ground_floor import GroundFloor
 from sganvo_ros.vo.network_input import InputFit
@@ -59,9 +59,6 @@ class StereoResult(Protocol):
     """A stereo match, made already or in the matcher's thread: ``result()`` waits for it."""
 
     def result(self) -> StereoMeasurement: ...
-
-
-Hidden = list[tuple[torch.Tensor, torch.Tensor]]  # (h, c) of each R^l
 
 
 class RecurrenceAhead:
