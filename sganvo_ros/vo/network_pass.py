@@ -69,10 +69,10 @@ class RecurrenceAhead:
     same tensors come out whoever asks, so the trajectory does not depend on who did.
     """
 
-    def __init__(self, model: SGANVO, state: Callable[[], SGANVOState] | SGANVOState) -> None:
+    def __init__(self, model: SGANVO, make_state: Callable[[], SGANVOState]) -> None:
         self._model = model
-        self._make_state = state if callable(state) else None
-        self._state = None if callable(state) else state
+        self._make_state: Callable[[], SGANVOState] | None = make_state
+        self._state: SGANVOState | None = None
         self._hidden: dict[bool, Hidden] = {}
         self._lock = threading.Lock()
 

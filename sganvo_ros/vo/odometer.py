@@ -521,7 +521,7 @@ class Odometer:
         state = self.model.initial_state(1, device=self.device, dtype=torch.float32)
         with self._recurrence_lock:
             # the recurrence of the last kept frame, and the one the next begin() continues
-            ahead = RecurrenceAhead(self.model, state)
+            ahead = RecurrenceAhead(self.model, lambda: state)
             self._kept = Recurrence(ahead, 0, None, next(self._identities))
             self._head = self._kept
         self._pose = np.eye(4)
@@ -632,10 +632,9 @@ class Odometer:
             output = self.model.generate(
                 left_t, hidden, previous_image, k_net[None], baseline_t, finest_only=True
             )
-        model = self.model
 
         def state_after() -> SGANVOState:
-            return model.bottom_up(left_t, output, k_net[None], hidden)[1]
+            return self.model.bottom_up(left_t, output, k_net[None], hidden)[1]
 
         return NetworkPass(
             inputs=inputs,
@@ -650,7 +649,7 @@ class Odometer:
             hidden_reset=hidden_reset,
             first=recurrence.stamp_ns is None,
             output=output,
-            ahead=RecurrenceAhead(model, state_after),
+            ahead=RecurrenceAhead(self.model, state_after),
             frames_in_window=1 if hidden_reset else frames + 1,
             seconds=time.perf_counter() - start,
         )
