@@ -1,8 +1,10 @@
 """SGANVO against a classical stereo VO peer on the same drives, in one run.
 
-Each SGANVO model is scored twice: as the node runs it (the odometer with its stereo depth
-fusion and motion refinement) and as the network alone (the paper's method: no refinement,
-no fusion), so a good composite cannot hide the network inside it.
+Each SGANVO model (the shipped ``sganvo_lite.pt``, and ``sganvo_paper.pt`` and
+``sganvo_robot.pt``, the one fine-tuned through robot cameras, where they are) is scored
+twice: as the node runs it (the odometer with its stereo depth fusion and motion refinement)
+and as the network alone (the paper's method: no refinement, no fusion), so a good
+composite cannot hide the network inside it.
 
 Drives: synthetic ones rendered by ``sganvo-synth`` into a cache folder (seed 909, which no
 training drive uses): a random drive, sharp turns, stop-and-go, highway speeds, exposure
@@ -286,11 +288,12 @@ def _methods(args: argparse.Namespace) -> list[tuple[str, str, str | None]]:
         text = ",".join(f"{key}={value}" for key, value in variant.items())
         row = (f"SGANVO lite, {text}", f"sganvo:{text}", str(args.checkpoint))
         methods.insert(position, row)
-    if args.paper_checkpoint.is_file():
-        methods.append(("SGANVO paper", "sganvo", str(args.paper_checkpoint)))
-        methods.append(("SGANVO paper, network alone", "network", str(args.paper_checkpoint)))
-    else:
-        LOG.warning("%s absent: the paper preset is not compared", args.paper_checkpoint)
+    for name, checkpoint in (("paper", args.paper_checkpoint), ("robot", args.robot_checkpoint)):
+        if checkpoint.is_file():
+            methods.append((f"SGANVO {name}", "sganvo", str(checkpoint)))
+            methods.append((f"SGANVO {name}, network alone", "network", str(checkpoint)))
+        else:
+            LOG.warning("%s absent: the %s model is not compared", checkpoint, name)
     methods.append(("classical stereo VO (OpenCV)", "peer", None))
     return methods
 
@@ -327,6 +330,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", type=Path, default=MODELS / "sganvo_lite.pt")
     parser.add_argument("--paper-checkpoint", type=Path, default=MODELS / "sganvo_paper.pt")
+    parser.add_argument(
+        "--robot-checkpoint",
+        type=Path,
+        default=MODELS / "sganvo_robot.pt",
+        help="the model fine-tuned through robot cameras (scripts/finetune_robot_model.sh)",
+    )
     parser.add_argument("--frames", type=int, help="frames per drive (default: whole drives)")
     parser.add_argument(
         "--full-size-frames", type=int, default=100, help="frames of the 1241x376 drive"

@@ -16,7 +16,7 @@ reports, from hooks on the network's own modules:
   mean ``|E^l|`` (a stack whose targets collapsed predicts them perfectly: ``E^l -> 0``),
   and the spread of every ``R^l``.
 
-    .venv/bin/python bench/network_health.py [--checkpoint PT ...] [--frames 150]
+    .venv/bin/python bench/network_health.py [--checkpoint PT ...] [--frames 150] [--rig zed]
 
 Each checkpoint gets one column; the drive (seed 110 along the real KITTI 10, the model
 card's held-out drive, or a random drive when ``../shared`` is absent) is rendered once.
@@ -34,7 +34,8 @@ import numpy as np
 import torch
 from machine import cpu_name
 
-from sganvo_ros.checkpoint import shipped_checkpoint
+from sganvo_ros.checkpoint import checkpoint_path, shipped_checkpoint
+from sganvo_ros.data.camera_rig import RIGS, make_rig
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
 from sganvo_ros.evaluate.motion import motion_agreement
@@ -128,23 +129,33 @@ def _cell(value: float | None) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", type=Path, nargs="+", default=None)
+    parser.add_argument(
+        "--checkpoint", type=checkpoint_path, nargs="+", help="files, or lite / robot"
+    )
     parser.add_argument("--frames", type=int, default=150)
     parser.add_argument("--seed", type=int, default=110)
     parser.add_argument("--trajectory", type=Path, default=DEFAULT_TRAJECTORY)
     parser.add_argument("--reversal-every", type=int, default=2)
+    parser.add_argument(
+        "--rig", choices=sorted(RIGS), default="kitti", help="the camera to film through"
+    )
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     torch.set_num_threads(1)
     checkpoints = args.checkpoint or [shipped_checkpoint()]
     trajectory = args.trajectory if args.trajectory.is_file() else None
     with tempfile.TemporaryDirectory() as folder:
-        synthesize(Path(folder), "00", args.frames, (416, 128), args.seed, trajectory=trajectory)
+        rig = None if args.rig == "kitti" else make_rig(args.rig)
+        size = (416, 128) if rig is None else None
+        synthesize(
+            Path(folder), "00", args.frames, size, args.seed, trajectory=trajectory, rig=rig
+        )
         sequence = KittiSequence(folder, "00")
         frames = list(sequence.frames())
         gt_poses = sequence.poses
     columns = [measure(path, frames, gt_poses, args.reversal_every) for path in checkpoints]
     drive = f"{trajectory.name if trajectory else 'a random drive'}, seed {args.seed}"
+    drive += "" if rig is None else f", through the {args.rig} rig"
     print(f"The network alone over {len(frames)} frames ({drive}); {cpu_name()}\n")
     print("| | " + " | ".join(f"{p.parent.name}/{p.name}" for p in checkpoints) + " |")
     print("|---" * (len(checkpoints) + 1) + "|")

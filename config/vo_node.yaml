@@ -8,7 +8,9 @@
 /**:
   ros__parameters:
     # --- model ---------------------------------------------------------------------------
-    checkpoint: ""            # .pt from sganvo-train; "" = the shipped sganvo_ros/models/sganvo_lite.pt
+    checkpoint: ""            # .pt from sganvo-train, or a shipped model by name: "" or lite =
+                              # sganvo_lite.pt (KITTI-shaped), robot = sganvo_robot.pt (fine-tuned
+                              # through low, narrow robot stereo cameras: ZED, RealSense, OAK-D)
     device: "cpu"             # torch device: cpu, cuda, cuda:1, ...
     torch_threads: 0          # [0, 1024] CPU threads for torch and OpenCV; 0 = all cores but one, which is
                               # left to the executor and DDS (more starve them on small machines)

@@ -10,9 +10,10 @@
 # $RUN/last.pt. Environment: PY (python), POSES (the real KITTI trajectories), DATA
 # (rendered drives and bags), RUN (the training run), JOBS (drives rendered at once),
 # CONFIG (the training recipe), VALIDATION (the validation drives scored during training:
-# "09", as for versions 2 and 2.1, by default), and for a fine-tune INIT (the weights to
-# start from) and INIT_COMMIT (the commit whose shipped model INIT is, taken from git when
-# INIT is absent).
+# "09", as for versions 2 and 2.1, by default), DRIVES (the drive list), MODEL (where
+# best.pt is exported), and for a fine-tune INIT (the weights to start from), INIT_COMMIT
+# (the commit whose model INIT is, taken from git when INIT is absent) and INIT_MODEL (that
+# model's path in the commit: MODEL by default).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,13 +24,13 @@ RUN=${RUN:-runs/sganvo_lite}
 JOBS=${JOBS:-2}
 CONFIG=${CONFIG:-config/train_lite.yaml}
 VALIDATION=${VALIDATION:-09}
-DRIVES=config/shipped_drives.yaml
-MODEL=sganvo_ros/models/sganvo_lite.pt
+DRIVES=${DRIVES:-config/shipped_drives.yaml}
+MODEL=${MODEL:-sganvo_ros/models/sganvo_lite.pt}
 init=()
 if [ -n "${INIT:-}" ]; then
     if [ ! -f "$INIT" ]; then
         mkdir -p "$(dirname "$INIT")"
-        git show "$INIT_COMMIT:$MODEL" > "$INIT"
+        git show "$INIT_COMMIT:${INIT_MODEL:-$MODEL}" > "$INIT"
     fi
     init=(--init "$INIT")
 fi

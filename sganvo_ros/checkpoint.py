@@ -24,7 +24,9 @@ from sganvo_ros.model.config import VERSION_1_FIELDS
 FORMAT = "sganvo_ros.checkpoint"
 VERSION = 2  # 2 added the config fields of VERSION_1_FIELDS; version 1 files still load
 READABLE_VERSIONS = (1, 2)
-SHIPPED_MODEL = "models/sganvo_lite.pt"  # package data of sganvo_ros
+# Package data of sganvo_ros, by the name a user passes: the default, KITTI-shaped model, and
+# the one fine-tuned through low, narrow robot stereo cameras (its MODEL_CARD section).
+SHIPPED_MODELS = {"lite": "models/sganvo_lite.pt", "robot": "models/sganvo_robot.pt"}
 
 _PLAIN = (bool, int, float, str, type(None))
 
@@ -222,6 +224,30 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> S
     return model.to(device).eval()
 
 
-def shipped_checkpoint() -> Path:
-    """Path of the model shipped as package data (it may not be installed)."""
-    return Path(str(importlib.resources.files("sganvo_ros") / SHIPPED_MODEL))
+def shipped_checkpoint(name: str = "lite") -> Path:
+    """Path of a model shipped as package data, by its name (it may not be installed)."""
+    return Path(str(importlib.resources.files("sganvo_ros") / SHIPPED_MODELS[name]))
+
+
+def _names_shipped(name: str) -> bool:
+    return not name or name in SHIPPED_MODELS
+
+
+def checkpoint_path(name: str) -> Path:
+    """Return the file a user's checkpoint argument names.
+
+    ``""`` and ``lite`` are the shipped default, ``robot`` the shipped robot-camera model
+    (wherever the package is installed), anything else a path.
+    """
+    if _names_shipped(name):
+        return shipped_checkpoint(name or "lite")
+    return Path(name).expanduser()
+
+
+def resolve_checkpoint(name: str) -> Path:
+    """:func:`checkpoint_path`, or FileNotFoundError (one line saying what to do) if absent."""
+    path = checkpoint_path(name)
+    if not path.is_file():
+        what = f"shipped model {path}" if _names_shipped(name) else f"checkpoint {path}"
+        raise FileNotFoundError(f"{what} not found; pass -p checkpoint:=FILE.pt")
+    return path

@@ -11,12 +11,16 @@ from model_testkit import BASELINE, intrinsics, random_window, tiny_config
 
 from sganvo_ros.checkpoint import (
     FORMAT,
+    SHIPPED_MODELS,
     VERSION,
     CheckpointError,
     DeviceError,
+    checkpoint_path,
     load_checkpoint,
     load_model,
+    resolve_checkpoint,
     save_checkpoint,
+    shipped_checkpoint,
 )
 from sganvo_ros.model import SGANVO, SGANVOConfig, SGANVOCritics
 from sganvo_ros.model.config import VERSION_1_FIELDS
@@ -213,3 +217,21 @@ def test_non_finite_weights_are_refused_by_name(tmp_path: Path) -> None:
     message = str(info.value)
     assert "\n" not in message and str(path) in message and "non-finite weights" in message
     assert "pose_net.rotation.0.weight" in message and "depth_net.branches.0.out.bias" in message
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED_MODELS))
+def test_every_shipped_model_is_there_and_loads(name: str) -> None:
+    """A name in SHIPPED_MODELS is a promise to the user: the file is package data and loads."""
+    path = resolve_checkpoint(name)
+    assert path == shipped_checkpoint(name) and path.name == Path(SHIPPED_MODELS[name]).name
+    assert load_model(path).config == SGANVOConfig.preset("lite")  # both are the lite network
+
+
+def test_a_checkpoint_argument_names_a_shipped_model_or_a_file(tmp_path: Path) -> None:
+    assert checkpoint_path("") == checkpoint_path("lite") == shipped_checkpoint()
+    assert checkpoint_path("robot") == shipped_checkpoint("robot") != shipped_checkpoint()
+    assert checkpoint_path(str(tmp_path / "mine.pt")) == tmp_path / "mine.pt"
+    with pytest.raises(FileNotFoundError) as info:
+        resolve_checkpoint(str(tmp_path / "mine.pt"))
+    missing = tmp_path / "mine.pt"
+    assert str(info.value) == f"checkpoint {missing} not found; pass -p checkpoint:=FILE.pt"

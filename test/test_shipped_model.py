@@ -13,7 +13,9 @@ Each pair of the drive played backwards must turn the other way
 (``sganvo_ros.evaluate.reversal``): version 2.2 read its turns from the scene and failed
 that (reversal correlation -0.94), version 2.3 reads the motion. Skipped when ``../shared``
 (the real trajectories) is absent. The node's default odometer must keep a still camera
-still, and report a covariance that matches its error through a robot rig.
+still, and report a covariance that matches its error through a robot rig. The model
+fine-tuned through robot cameras (``sganvo_robot.pt``) must see metric depth through one,
+where the KITTI-shaped model does not.
 """
 
 from dataclasses import replace
@@ -57,9 +59,9 @@ def drive_10(tmp_path_factory) -> KittiSequence:
     return KittiSequence(root, "00")
 
 
-def test_the_shipped_network_alone_follows_the_motion(drive_10) -> None:
-    sequence = drive_10
-    odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=NETWORK_ALONE)
+def _network_alone(model: str, sequence: KittiSequence) -> tuple[dict, dict]:
+    """Score the shipped ``model``'s network alone over ``sequence``: motion, depth."""
+    odometer = Odometer.from_checkpoint(shipped_checkpoint(model), config=NETWORK_ALONE)
     depth = DepthEvaluation(DepthEvalConfig())
     poses = []
     for position, frame in enumerate(sequence.frames()):
@@ -69,14 +71,18 @@ def test_the_shipped_network_alone_follows_the_motion(drive_10) -> None:
         poses.append(estimate.t_odom_cam)
         truth = cropped(sequence.depth(position), estimate.input_crop)
         depth.images.append(evaluate_depth_map(truth, estimate.network_depth, depth.config))
-    frames = np.arange(FRAMES)
+    frames = np.arange(len(poses))
     matched = match_trajectories(frames, sequence.poses, frames, np.stack(poses))
-    motion = motion_agreement(matched).to_dict()
+    assert len(depth.images) == len(sequence.poses)
+    return motion_agreement(matched).to_dict(), depth.metrics()
+
+
+def test_the_shipped_network_alone_follows_the_motion(drive_10) -> None:
+    motion, depth = _network_alone("lite", drive_10)
     assert motion["yaw_correlation"] > MIN_YAW_CORRELATION, motion
     assert motion["yaw_amplitude"] > 0.5, motion
     assert motion["speed_error_percent"] < MAX_SPEED_ERROR_PERCENT, motion
-    assert len(depth.images) == FRAMES
-    assert depth.metrics()["abs_rel"] < MAX_DEPTH_ABS_REL, depth.metrics()
+    assert depth["abs_rel"] < MAX_DEPTH_ABS_REL, depth
 
 
 def test_the_shipped_network_reads_the_motion_not_the_scene(drive_10) -> None:
@@ -303,3 +309,18 @@ def test_the_depth_through_a_narrow_low_pair_is_held_before_the_ground(tmp_path)
     floored = _depth_abs_rel(drive, OdometerConfig())
     unfloored = _depth_abs_rel(drive, OdometerConfig(ground_floor=False))
     assert floored < 0.2 and floored < 0.75 * unfloored, (floored, unfloored)
+
+
+def test_the_robot_model_alone_sees_metric_depth_through_a_robot_rig(zed_drive) -> None:
+    """``sganvo_robot.pt``, the network alone, through the ZED-like drive (no training seed).
+
+    Through this camera, 0.5 m above the road, the KITTI-shaped model's depth is short by a
+    factor of about two: on these 50 frames δ < 1.25 of 0.001, Abs Rel 0.472, and its speed
+    29.7 % off. The robot model, fine-tuned through such cameras, scores 0.357, 0.361 and
+    19.4 %. The bars sit between the two (the path barely turns, so yaw is not scored here;
+    ``bench/network_health.py --rig zed`` scores it along KITTI 10's turns).
+    """
+    motion, depth = _network_alone("robot", zed_drive)
+    assert depth["a1"] > 0.25, depth
+    assert depth["abs_rel"] < 0.42, depth
+    assert motion["speed_error_percent"] < 25.0, motion

@@ -45,6 +45,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sganvo_ros.arguments import int_in_range, non_negative_float
+from sganvo_ros.checkpoint import checkpoint_path
 from sganvo_ros.covariance_file import write_covariances
 from sganvo_ros.evaluate.alignment import ALIGNMENTS
 from sganvo_ros.evaluate.consistency import CovarianceConsistency
@@ -154,7 +155,12 @@ def summary_table(report: dict) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", required=True, type=Path, help="model checkpoint .pt")
+    parser.add_argument(
+        "--checkpoint",
+        required=True,
+        type=checkpoint_path,
+        help="model checkpoint .pt, or a shipped model: lite (the default one) or robot",
+    )
     parser.add_argument(
         "--bag",
         required=True,

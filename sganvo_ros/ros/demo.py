@@ -35,6 +35,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Image
 
+from sganvo_ros.checkpoint import resolve_checkpoint
 from sganvo_ros.data import DataError, KittiSequence, StereoTopics
 from sganvo_ros.data.kitti import seconds_to_ns
 from sganvo_ros.evaluate.depth import DepthEvalConfig, DepthEvaluation, evaluate_depth_map
@@ -42,7 +43,7 @@ from sganvo_ros.evaluate.plots import plot_top_view
 from sganvo_ros.evaluate.run import score_odometry, summary_table, write_trajectory
 from sganvo_ros.pose_file import read_poses
 from sganvo_ros.ros.conversion import image_to_array, stamp_to_ns
-from sganvo_ros.ros.node_settings import bag_topic_parameters, resolve_checkpoint
+from sganvo_ros.ros.node_settings import bag_topic_parameters
 from sganvo_ros.vo.network_input import InputFit, cropped
 
 LOG = logging.getLogger("sganvo_ros.ros.demo")

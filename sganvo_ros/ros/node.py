@@ -59,7 +59,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from sganvo_ros.checkpoint import CheckpointError
+from sganvo_ros.checkpoint import CheckpointError, resolve_checkpoint
 from sganvo_ros.pose_file import write_poses
 from sganvo_ros.ros.conversion import (
     MessageError,
@@ -77,7 +77,6 @@ from sganvo_ros.ros.conversion import (
 )
 from sganvo_ros.ros.dds_transport import large_image_advice
 from sganvo_ros.ros.node_parameters import check_change, declare_settings, settings_with
-from sganvo_ros.ros.node_settings import resolve_checkpoint
 from sganvo_ros.ros.node_status import NodeStatus, diagnostic_status
 from sganvo_ros.ros.transforms import RobotTransforms, Tf2, load_tf2
 from sganvo_ros.stop_signals import StopSignals

@@ -12,7 +12,6 @@ import dataclasses
 import math
 import sys
 from dataclasses import Field, dataclass, field, fields
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,7 +19,6 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.validate_topic_name import validate_topic_name
 
-from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data.ros_messages import rotation_to_quaternion
 from sganvo_ros.data.topics import StereoTopics
 from sganvo_ros.ros.conversion import (
@@ -55,7 +53,9 @@ def _doc(
 class NodeSettings:
     """Every ROS parameter of ``vo_node`` with its default (documented in config/vo_node.yaml)."""
 
-    checkpoint: str = field(default="", **_doc("model checkpoint; empty = the shipped model"))
+    checkpoint: str = field(
+        default="", **_doc("model checkpoint, or a shipped model: empty or lite, or robot")
+    )
     device: str = field(default="cpu", **_doc("torch device: cpu, cuda, cuda:1, ..."))
     torch_threads: int = field(
         default=0,
@@ -549,15 +549,6 @@ def bag_topic_parameters(topics: StereoTopics | None = None) -> dict[str, str]:
         "left_camera_info_topic": topics.left_info,
         "right_camera_info_topic": topics.right_info,
     }
-
-
-def resolve_checkpoint(name: str) -> Path:
-    """Return the checkpoint to load; FileNotFoundError (one line saying what to do) if none."""
-    path = Path(name).expanduser() if name else shipped_checkpoint()
-    if not path.is_file():
-        what = f"checkpoint {path}" if name else f"shipped model {path}"
-        raise FileNotFoundError(f"{what} not found; pass -p checkpoint:=FILE.pt")
-    return path
 
 
 def typed_like(name: str, default: Any, value: Any) -> Any:
