@@ -25,7 +25,7 @@ FORMAT = "sganvo_ros.checkpoint"
 VERSION = 2  # 2 added the config fields of VERSION_1_FIELDS; version 1 files still load
 READABLE_VERSIONS = (1, 2)
 # Package data of sganvo_ros, by the name a user passes: the default, KITTI-shaped model, and
-# the one fine-tuned through low, narrow robot stereo cameras (its MODEL_CARD section).
+# the one fine-tuned through low, narrow robot stereo cameras (models/ROBOT_MODEL_CARD.md).
 SHIPPED_MODELS = {"lite": "models/sganvo_lite.pt", "robot": "models/sganvo_robot.pt"}
 
 _PLAIN = (bool, int, float, str, type(None))
