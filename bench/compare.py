@@ -63,6 +63,10 @@ SECOND_PATH_SEED = 5201  # neither: a held-out seed of bench/covariance_consiste
 BENCH_SIZE = (416, 128)
 KITTI_SIZE = (1241, 376)
 STRESS_SENSOR = SensorModel(noise_sigma=0.01, exposure_step=0.3)  # tunnel exits, more noise
+# 3x3 rays a pixel: pixels that integrate the light, as a real camera's do. Through one ray
+# the narrow pairs' far matches are biased in a way no real camera's are
+# (docs/odometer_accuracy.md, "Through pixels that integrate the light").
+AREA_SENSOR = SensorModel(pixel_samples=3)
 
 
 @dataclass(frozen=True)
@@ -88,16 +92,13 @@ SYNTH_DRIVES = (
     SynthDrive("random_1241x376", size=KITTI_SIZE, frames_option="full_size_frames"),
     # One random path filmed through KITTI's rig and through robot stereo cameras of other
     # shapes (sganvo-synth --rig): the odometer should do about as well through each.
-    SynthDrive("rig_kitti", frames_option="rig_frames"),
-    SynthDrive("rig_zed", size=None, frames_option="rig_frames", rig="zed"),
-    SynthDrive("rig_d435", size=None, frames_option="rig_frames", rig="realsense_d435"),
-    SynthDrive("rig_oak_d", size=None, frames_option="rig_frames", rig="oak_d"),
-    # The same four cameras on a second path: one path's drift ratios are partly its luck.
-    SynthDrive("rig_kitti_b", frames_option="rig_frames", seed=SECOND_PATH_SEED),
+    # Their pixels integrate the light (AREA_SENSOR).
     *(
-        SynthDrive(f"rig_{name}_b", size=None, frames_option="rig_frames", rig=rig,
-                   seed=SECOND_PATH_SEED)
-        for name, rig in (("zed", "zed"), ("d435", "realsense_d435"), ("oak_d", "oak_d"))
+        SynthDrive(f"rig_{name}{path}", size=None if rig != "kitti" else BENCH_SIZE,
+                   sensor=AREA_SENSOR, frames_option="rig_frames", rig=rig, seed=seed)
+        for path, seed in (("", RANDOM_DRIVE_SEED), ("_b", SECOND_PATH_SEED))
+        for name, rig in (("kitti", "kitti"), ("zed", "zed"), ("d435", "realsense_d435"),
+                          ("oak_d", "oak_d"))
     ),  # fmt: skip
     # A camera that stands still, and a robot that waits, then creeps off (ZED-like rig).
     SynthDrive("still_zed", profile="still", size=None, frames_option="rig_frames", rig="zed"),
@@ -260,7 +261,9 @@ def _synth_sequences(args: argparse.Namespace) -> list[Sequence]:
                 LOG.warning("%s absent: drive %s skipped", trajectory, drive.name)
                 continue
         count = _drive_frames(drive, args)
-        root = args.work / f"{drive.name}_{count or 'all'}"
+        samples = drive.sensor.pixel_samples  # rendered otherwise: a folder of its own
+        rays = f"_{samples}x{samples}" if samples > 1 else ""
+        root = args.work / f"{drive.name}_{count or 'all'}{rays}"
         if not (root / "poses" / "00.txt").is_file():
             LOG.info("rendering drive %s into %s", drive.name, root)
             synthesize(

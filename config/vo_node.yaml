@@ -95,11 +95,11 @@
     ground_floor_texture: 2.0 # [live, 0..255] the rms horizontal gradient (grey levels a px)
                               # under which a match does not count against the floor; 0 =
                               # unmatched pixels only
-    ground_floor_alignment: false # [live] hold the alignment's untrusted matches at the
-                              # ground too (needs ground_floor and align_width 0): better
-                              # through pixels that integrate the light, as a real camera's,
-                              # worse through the benchmarks' one-ray renders: true for a
-                              # real narrow pair (docs/odometer_accuracy.md)
+    ground_floor_alignment: true # [live] hold the alignment's untrusted semi-global
+                              # matches at the ground too (with ground_floor, on the
+                              # network's view: align_width 0): a narrow pair drifts less,
+                              # since its matches on a textureless floor are biased far
+                              # (docs/odometer_accuracy.md)
     try_last_motion: true     # [live] the refinement may start from the last frame's motion
                               # where it explains the images better than the network's
     refine_on_measured: true  # [live] align under the pixels stereo measured alone, not under

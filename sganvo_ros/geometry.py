@@ -9,7 +9,9 @@ Every function works on batched tensors (any leading dimensions) of float32 or f
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -78,13 +80,13 @@ def pose_vec_to_mat(pose_vec: torch.Tensor) -> torch.Tensor:
     return torch.cat([top, bottom], dim=-2)
 
 
-def increment_to_mat(pose_vec: torch.Tensor) -> torch.Tensor:
+def increment_to_mat(pose_vec: torch.Tensor | Sequence[float]) -> torch.Tensor:
     """:func:`pose_vec_to_mat` of one ``[6]`` vector, in Python floats: float64 ``[4, 4]``.
 
     The same Rodrigues formula, for the per-step increments of an alignment, where the
     batched form's dozen small tensor operations cost a hundred times as much.
     """
-    tx, ty, tz, x, y, z = pose_vec.tolist()
+    tx, ty, tz, x, y, z = pose_vec.tolist() if isinstance(pose_vec, torch.Tensor) else pose_vec
     theta_sq = x * x + y * y + z * z
     if theta_sq < _SMALL_ANGLE**2:
         a, b = 1.0 - theta_sq / 6.0, 0.5 - theta_sq / 24.0
@@ -101,6 +103,41 @@ def increment_to_mat(pose_vec: torch.Tensor) -> torch.Tensor:
         ],
         dtype=torch.float64,
     )
+
+
+def rotation_log(rotation: Sequence[Sequence[float]]) -> list[float]:
+    """:func:`so3_log` of one 3x3 rotation, in Python floats (float64).
+
+    The same formulas, near pi included, for the odometer's once-a-frame conversions, where
+    the batched form's small tensor operations cost a hundred times as much.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (list(map(float, r)) for r in rotation)
+    w = [r21 - r12, r02 - r20, r10 - r01]
+    w_norm = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    theta = math.atan2(w_norm, r00 + r11 + r22 - 1.0)
+    if theta > _NEAR_PI:  # sin(theta) vanishes: the axis from (R + I) / 2 = n n^T
+        sym = [[0.5 * (r00 + 1.0), 0.5 * r01, 0.5 * r02],
+               [0.5 * r10, 0.5 * (r11 + 1.0), 0.5 * r12],
+               [0.5 * r20, 0.5 * r21, 0.5 * (r22 + 1.0)]]  # fmt: skip
+        col = max(range(3), key=lambda i: sym[i][i])
+        axis = [sym[row][col] for row in range(3)]
+        norm = max(math.sqrt(sum(a * a for a in axis)), 1e-12)
+        sign = -1.0 if sum(a * b for a, b in zip(axis, w, strict=True)) < 0 else 1.0
+        return [sign * theta * a / norm for a in axis]
+    factor = 0.5 + theta**2 / 12.0 if theta < _SMALL_ANGLE else theta / max(w_norm, 1e-12)
+    return [factor * c for c in w]
+
+
+def rigid_float64(transform: torch.Tensor) -> np.ndarray:
+    """Return a ``[4, 4]`` motion in float64, its rotation rebuilt exactly orthonormal.
+
+    ``pose_vec_to_mat(mat_to_pose_vec(.))`` of one transform, in Python floats. A float32
+    rotation is orthonormal to about 1e-7 only; chained over a drive the error grows, and a
+    pose message's quaternion (always a rotation) no longer says what the matrix does.
+    """
+    matrix = transform.double().cpu().numpy()
+    pose_vec = [*map(float, matrix[:3, 3]), *rotation_log(matrix[:3, :3])]
+    return increment_to_mat(pose_vec).numpy()
 
 
 def mat_to_pose_vec(transform: torch.Tensor) -> torch.Tensor:

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -74,6 +75,22 @@ def test_one_increment_in_python_floats_equals_the_batched_exponential():
         one = geometry.increment_to_mat(vec)
         assert one.dtype == torch.float64
         assert torch.allclose(one, geometry.pose_vec_to_mat(vec), atol=1e-12)
+
+
+def test_a_float32_motion_rebuilt_in_python_floats_equals_the_batched_round_trip():
+    vecs = torch.cat([torch.randn(50, 3), torch.randn(50, 3) * 0.5], dim=-1).double()
+    vecs[0, 3:] = 0.0
+    vecs[1, 3:] = torch.tensor([3e-5, -2e-5, 1e-5])  # below the small-angle threshold
+    vecs[2, 3:] = torch.tensor([3.1405, 0.0, 0.0])  # near pi: the axis from R + I
+    vecs[3, 3:] = torch.tensor([0.0, -3.1414, 0.001])
+    for vec in vecs:
+        motion = geometry.pose_vec_to_mat(vec).float()
+        batched = geometry.pose_vec_to_mat(geometry.mat_to_pose_vec(motion.double()))
+        rebuilt = geometry.rigid_float64(motion)
+        assert rebuilt.dtype == np.float64
+        np.testing.assert_allclose(rebuilt, batched.numpy(), atol=1e-12)
+        rotation = rebuilt[:3, :3]
+        np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-14)
 
 
 def test_compose_is_associative_chain():

@@ -86,6 +86,41 @@ def test_a_couple_of_full_size_steps_after_the_coarse_levels_recover_the_motion(
         RefinementConfig(full_size_iterations=-2)
 
 
+def test_a_looser_test_above_full_size_saves_coarse_steps_and_keeps_the_motion(
+    pairs, monkeypatch
+):
+    """``coarse_tolerance`` stops the coarse levels sooner; full size takes the motion on."""
+    widths = []
+    original = motion_refinement._gauss_newton_step
+
+    def counting(source, *args):
+        widths.append(source.shape[-1])
+        return original(source, *args)
+
+    monkeypatch.setattr(motion_refinement, "_gauss_newton_step", counting)
+    generator = torch.Generator().manual_seed(2)
+    coarse_steps = {1.0: 0, 4.0: 0}
+    for previous, current, depth, k, truth in pairs:
+        noise = torch.cat([torch.randn(3, generator=generator) * 0.15,
+                           torch.randn(3, generator=generator) * 0.02])  # fmt: skip
+        start = pose_vec_to_mat(noise) @ truth
+        motions = {}
+        for tolerance in coarse_steps:
+            widths.clear()
+            config = RefinementConfig(full_size_iterations=2, coarse_tolerance=tolerance)
+            result = refine_motion(previous, current, depth, start, k, config)
+            assert result.kept
+            coarse_steps[tolerance] += sum(width < previous.shape[-1] for width in widths)
+            motions[tolerance] = result.motion
+        end_t, end_r = _error(motions[4.0], truth)
+        assert end_t < 0.05 and end_r < 2e-3
+        moved_t, moved_r = _error(motions[4.0], motions[1.0])
+        assert moved_t < 1e-3 and moved_r < 1e-5  # measured: up to 2e-5 m and 4e-7 rad
+    assert coarse_steps[4.0] < coarse_steps[1.0]
+    with pytest.raises(ValueError, match="coarse_tolerance"):
+        RefinementConfig(coarse_tolerance=0.5)
+
+
 def test_the_covariance_is_read_at_half_size_while_full_size_steps_refine_the_motion(pairs):
     """The factors were calibrated at half size: a full-size finish must not change ``H``."""
     previous, current, depth, k, truth = pairs[1]

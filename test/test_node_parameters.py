@@ -96,8 +96,8 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
         ("ground_floor_texture", 0.0, lambda n: n.odometer.config.ground_floor_texture == 0.0),
         (
             "ground_floor_alignment",
-            True,
-            lambda n: n.odometer.config.ground_floor_alignment is True,
+            False,
+            lambda n: n.odometer.config.ground_floor_alignment is False,
         ),
         ("keyframe_max_flow_px", 0.0, lambda n: n.odometer.config.keyframe_max_flow_px == 0.0),
         ("refine_depth_noise_px", 0.05, lambda n: n.odometer.config.refine_depth_noise_px == 0.05),

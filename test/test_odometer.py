@@ -242,7 +242,7 @@ def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(ro
 
     Only the depth image changes: the alignment runs under the matches as measured.
     """
-    floored = _step_frames(OdometerConfig(), road_frames)
+    floored = _step_frames(OdometerConfig(ground_floor_alignment=False), road_frames)
     unfloored = _step_frames(OdometerConfig(ground_floor=False), road_frames)
     for on, off in zip(floored, unfloored, strict=True):
         np.testing.assert_array_equal(on.t_odom_cam, off.t_odom_cam)
@@ -253,13 +253,33 @@ def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(ro
 
 
 def test_the_ground_floor_under_the_alignment_changes_the_motion_not_the_depth(road_frames):
-    under = _step_frames(OdometerConfig(ground_floor_alignment=True), road_frames)
-    beside = _step_frames(OdometerConfig(), road_frames)
+    under = _step_frames(OdometerConfig(), road_frames)  # the default
+    beside = _step_frames(OdometerConfig(ground_floor_alignment=False), road_frames)
     for on, off in zip(under, beside, strict=True):
         np.testing.assert_array_equal(on.depth, off.depth)
     assert not np.allclose(under[-1].t_odom_cam, beside[-1].t_odom_cam, atol=1e-6)
-    with pytest.raises(ValueError, match="ground_floor_alignment.*align_width"):
-        OdometerConfig(ground_floor_alignment=True, align_width=832)
+    with pytest.raises(ValueError, match="ground_floor_alignment must be true or false"):
+        OdometerConfig(ground_floor_alignment="yes")
+
+
+def test_a_wider_alignment_view_aligns_under_its_matches_as_measured(road_frames):
+    """The ground is fitted on the network's view: ``align_width`` leaves the matches be."""
+    configs = [OdometerConfig(align_width=832, ground_floor_alignment=on) for on in (True, False)]
+    floored, measured = (_step_frames(config, road_frames) for config in configs)
+    for on, off in zip(floored, measured, strict=True):
+        np.testing.assert_array_equal(on.t_odom_cam, off.t_odom_cam)
+
+
+def test_block_matches_are_aligned_under_as_measured(tmp_path):
+    """The floor under the alignment holds semi-global matches: a wide pair's block ones stay."""
+    synthesize(tmp_path, "00", 4, seed=72)
+    frames = list(KittiSequence(tmp_path, "00").frames())
+    held, measured = (
+        _step_frames(OdometerConfig(stereo_matcher="block", ground_floor_alignment=on), frames)
+        for on in (True, False)
+    )
+    for on, off in zip(held, measured, strict=True):
+        np.testing.assert_array_equal(on.t_odom_cam, off.t_odom_cam)
 
 
 def test_the_ground_floor_texture_is_checked():

@@ -188,11 +188,10 @@ class NodeSettings:
         ),
     )
     ground_floor_alignment: bool = field(
-        default=False,
+        default=True,
         **_doc(
-            "hold the alignment's untrusted matches at the ground floor too (needs "
-            "ground_floor and align_width 0); better through real pixels, worse through the "
-            "benchmarks' one-ray renders",
+            "hold the alignment's untrusted semi-global matches at the ground floor too "
+            "(with ground_floor, on the network's view: align_width 0); a narrow pair drifts less",
             live=True,
         ),
     )

@@ -55,6 +55,9 @@ class RefinementConfig:
     max_depth_m: float = 60.0  # farther pixels constrain rotation only weakly; leave them out
     damping: float = 1e-4  # Levenberg-Marquardt damping, relative to the Hessian diagonal
     converged: float = 1e-5  # stop a level once an increment moves no entry more than this
+    # ... times this factor for each level above full size: a coarse level only steers the
+    # finer ones, which take the motion to full precision (1 = the same test at every level).
+    coarse_tolerance: float = 4.0
     try_still: bool = True  # standing still is a candidate too: kept when it explains more
     # A disparity noise assumed at each pixel (px of the aligned view; 0 = off): a pixel
     # weighs 1 / (1 + (depth_noise_px h / intensity_noise)^2), h its residual's change per
@@ -77,6 +80,10 @@ class RefinementConfig:
         if not (self.depth_noise_px >= 0 and self.intensity_noise > 0):
             raise ValueError(
                 f"refinement needs depth_noise_px >= 0 and intensity_noise > 0, got {self}"
+            )
+        if not (math.isfinite(self.coarse_tolerance) and self.coarse_tolerance >= 1):
+            raise ValueError(
+                f"refinement coarse_tolerance must be a factor >= 1, got {self.coarse_tolerance!r}"
             )
         if not (math.isfinite(self.blur_px) and 0 <= self.blur_px <= MAX_BLUR_PX):
             raise ValueError(
@@ -473,6 +480,7 @@ def refine_motion(
     last_steps: dict[int, _Step] = {}  # each level's last step
     for level in reversed(range(config.finest_level, config.levels)):
         k_level, points, target = level_pixels(level)
+        converged = config.converged * config.coarse_tolerance**level
         for _ in range(_level_iterations(level, config)):
             step = _gauss_newton_step(
                 sources[level], target, points, estimate, k_level, config, fx_baseline
@@ -482,7 +490,7 @@ def refine_motion(
             last_steps[level] = step
             estimate = step.update @ estimate
             moved = (step.update - torch.eye(4, dtype=step.update.dtype)).abs().max()
-            if moved < config.converged:
+            if moved < converged:
                 break
     end_cost, end_residual = cost(estimate)
     last = _covariance_step(last_steps)

@@ -59,11 +59,7 @@ import torch
 import torch.nn.functional as F
 
 from sganvo_ros.checkpoint import load_model
-from sganvo_ros.geometry import (
-    disparity_to_depth,
-    mat_to_pose_vec,
-    pose_vec_to_mat,
-)
+from sganvo_ros.geometry import disparity_to_depth, rigid_float64
 from sganvo_ros.model import SGANVO, SGANVOState
 from sganvo_ros.plain_dict import from_plain_dict, to_plain_dict
 from sganvo_ros.vo.alignment_view import AlignmentView, alignment_fit, shrink_disparity
@@ -161,7 +157,9 @@ class OdometerConfig:
     refinement; 0 iterations = the raw network. ``refine_full_size_iterations``: the
     iterations at full size, after the coarser levels (-1 = ``refine_iterations``; the
     default 2 is as accurate as 20 there, for a fraction of the time:
-    ``docs/odometer_accuracy.md``). ``try_last_motion``: the refinement may start from the
+    ``docs/odometer_accuracy.md``). ``refine_coarse_tolerance``: each level above full size
+    stops at an increment this many times larger than the one below it (1 = the same test
+    everywhere; ``docs/odometer_speed.md``). ``try_last_motion``: the refinement may start from the
     last frame's motion instead of the network's, whichever
     explains the images better (beyond the paper: a constant-velocity guess, as DSO makes).
     ``refine_on_measured``: with stereo fusion, align under the pixels stereo measured alone
@@ -211,15 +209,17 @@ class OdometerConfig:
     image at or before the ground wherever the match cannot be trusted: unmatched pixels and
     matches in a texture (rms horizontal gradient, grey levels a px) under
     ``ground_floor_texture`` (0 = unmatched pixels only); :mod:`sganvo_ros.vo.ground_floor`.
-    It too changes the depth image, not the motion, unless ``ground_floor_alignment`` (off by
-    default; with ``ground_floor``) holds the alignment's matches at the ground by the same
-    rule, on the network's view (``align_width`` 0): through one ray a pixel, the benchmarks'
-    renderer, that costs the narrow pairs drift, and through pixels that integrate the light,
-    closer to a real camera, it gains 1.5 to 2.4 times (``docs/odometer_accuracy.md``,
-    "Through pixels that integrate the light"). ``stereo_beside_network``: match the
-    pair in a thread of its own while the network runs (a second core: the frame is done
-    sooner by the matcher's time, for the same result; off, the default, keeps the odometer
-    on one thread, as the benchmarks time it).
+    ``ground_floor_alignment`` (on by default; with ``ground_floor``) holds the alignment's
+    semi-global matches at the ground by the same rule, so it changes the motion too:
+    semi-global matching carries disparities into a textureless floor from the markings
+    around it, biased far, and through pixels that integrate the light, as a real camera's,
+    the narrow pairs drift less with it (``docs/odometer_accuracy.md``, "The floor under the
+    alignment by default"). Block matching leaves weak texture unmatched, and its matches
+    are aligned under as measured. The ground is fitted on the network's view: a wider
+    alignment view (``align_width``) aligns under its matches as measured.
+    ``stereo_beside_network``: match the pair in a thread of its own while the network runs
+    (a second core: the frame is done sooner by the matcher's time, for the same result;
+    off, the default, keeps the odometer on one thread, as the benchmarks time it).
 
     Lost tracking (``inf`` turns a test off): ``lost_stereo_residual`` and
     ``lost_photometric_residual`` bound the mean absolute stereo and temporal residuals
@@ -233,6 +233,7 @@ class OdometerConfig:
     refine_levels: int = 3
     refine_finest_level: int = 0
     refine_full_size_iterations: int = 2
+    refine_coarse_tolerance: float = 4.0
     try_last_motion: bool = True
     refine_on_measured: bool = True
     alignment_directions: str = "auto"
@@ -246,7 +247,7 @@ class OdometerConfig:
     stereo_prior_noise: float = 0.15
     ground_floor: bool = True
     ground_floor_texture: float = 2.0
-    ground_floor_alignment: bool = False
+    ground_floor_alignment: bool = True
     stereo_beside_network: bool = False
     input_fit: str = "crop"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
@@ -268,6 +269,7 @@ class OdometerConfig:
             "refine_on_measured",
             "stereo_beside_network",
             "ground_floor",
+            "ground_floor_alignment",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
@@ -314,11 +316,6 @@ class OdometerConfig:
             "stereo_residual_reference": self.stereo_residual_reference,
             "covariance_scale": self.covariance_scale,
         }
-        if self.ground_floor_alignment and self.align_width != 0:
-            raise ValueError(
-                "ground_floor_alignment holds the matches on the network's view: set align_width "
-                f"to 0, got {self.align_width}"
-            )
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
@@ -338,6 +335,7 @@ class OdometerConfig:
             levels=self.refine_levels,
             finest_level=self.refine_finest_level,
             full_size_iterations=self.refine_full_size_iterations,
+            coarse_tolerance=self.refine_coarse_tolerance,
         )
 
     def depth_noise_px(self, fx_baseline_px: float) -> float:
@@ -442,16 +440,6 @@ def fixed_step_covariance(config: OdometerConfig, stereo_residual: float | None)
     translation = (config.step_translation_stddev * factor) ** 2
     rotation = (config.step_rotation_stddev * factor) ** 2
     return np.diag([translation] * 3 + [rotation] * 3)
-
-
-def _rigid_float64(transform: torch.Tensor) -> np.ndarray:
-    """Return a float32 motion in float64, its rotation rebuilt exactly orthonormal.
-
-    A float32 rotation is orthonormal to about 1e-7 only; chained over a drive the error
-    grows, and a pose message's quaternion (always a rotation) no longer says the same as
-    the matrix it came from.
-    """
-    return pose_vec_to_mat(mat_to_pose_vec(transform.double())).cpu().numpy()
 
 
 def _starts_without_a_last_motion(start: torch.Tensor) -> list[torch.Tensor]:
@@ -677,7 +665,12 @@ class Odometer:
             if network_pass.stereo is not None:
                 measurement = network_pass.stereo.result()
                 measured_px = measurement.view_px
-                if self.config.ground_floor_alignment and measurement.floor is not None:
+                if (
+                    self.config.ground_floor_alignment
+                    and measurement.floor is not None
+                    and self.stereo_fusion.config.matcher == "semi-global"
+                    and measured_px.shape == measurement.network_px.shape  # the network's view
+                ):
                     measured_px = measurement.floor.hold_matches(measured_px)
                 measured = float(np.isfinite(measured_px).mean())
                 disparity = self._fuse_stereo(measurement, disparity)
@@ -707,8 +700,8 @@ class Odometer:
             self._previous_view = view.image
             self._previous_depth = alignment_depth
             self._last_motion = None if first else motion.float()
-        t_prev_cur = np.eye(4) if held else _rigid_float64(motion)
-        network_t_prev_cur = np.eye(4) if held else _rigid_float64(out.t_prev_cur[0])
+        t_prev_cur = np.eye(4) if held else rigid_float64(motion)
+        network_t_prev_cur = np.eye(4) if held else rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
         depth_m = depth[0, 0].float().cpu().numpy()
         covariance_terms = key_terms = None
@@ -717,7 +710,7 @@ class Odometer:
         elif lost_reason is not None:
             step_covariance, covariance_source = LOST_VARIANCE * np.eye(6), "lost"
         else:
-            key_cur = None if t_key_cur is None else _rigid_float64(t_key_cur)
+            key_cur = None if t_key_cur is None else rigid_float64(t_key_cur)
             step_covariance, key_covariance, covariance_terms, key_terms = self._step_covariance(
                 t_prev_cur,
                 refinement,
@@ -1085,7 +1078,7 @@ class Odometer:
         if t_key_cur is None:
             step = calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise)
             return step, None, aligned_terms, None
-        t_key_prev = _rigid_float64(self._keyframe.t_key_prev)
+        t_key_prev = rigid_float64(self._keyframe.t_key_prev)
         previous_terms = self._keyframe.key_prev_terms or (None,) * len(aligned_terms)
         step_terms = tuple(
             step_from_keyframe(current, t_key_cur, previous, t_key_prev)
