@@ -75,8 +75,9 @@
     stereo_matcher: auto      # [live] auto, block or semi-global. auto: block matching on a
                               # wide pair (fx * baseline >= 60 px m at the network size, as
                               # KITTI's 130), where it gives the better motion; semi-global on
-                              # a narrow one (a ZED's 30), where it wins on motion and depth
-                              # (docs/odometer_accuracy.md)
+                              # a narrow one (a ZED's 30), for the better depth image. Through
+                              # pixels that integrate the light, block drifts less on a narrow
+                              # pair too, for a worse depth image (docs/odometer_accuracy.md)
     stereo_subpixel_iterations: 1  # [live, 0..10] Gauss-Newton steps that refine each stereo
                               # match below a pixel on the pair itself; 0 = the matcher's own
                               # interpolation, whose bias made every step about 0.6 % short

@@ -195,8 +195,10 @@ class OdometerConfig:
 
     ``stereo_depth``: fuse stereo matching into the network's depth when a right image is
     given (beyond the paper; false = the network's depth alone); ``stereo_matcher``: the
-    matcher, ``block`` (faster, and the better motion on a wide pair), ``semi-global`` (a
-    denser depth; the better motion on a narrow pair) or ``auto`` (the default: by the rig,
+    matcher, ``block`` (faster, and the better motion on a wide pair; on a narrow pair too
+    through pixels that integrate the light, for a worse depth image), ``semi-global`` (a
+    denser depth; the better motion on a narrow pair through one-ray renders) or ``auto``
+    (the default: by the rig,
     :func:`~sganvo_ros.vo.stereo_depth.auto_matcher`); ``docs/odometer_accuracy.md``.
     ``stereo_subpixel_iterations``: Gauss-Newton steps that refine each matched disparity
     to a fraction of a pixel on the pair itself (0 = the matcher's own interpolation, whose

@@ -53,8 +53,9 @@ AUTO_MATCHER = "auto"
 MATCHER_CHOICES = (AUTO_MATCHER, *MATCHERS)  # what the odometer and vo_node accept
 # ``auto`` takes block matching when a point 1 m away has at least this disparity (px at the
 # network size, fx * baseline): KITTI's 0.54 m pair has 130, where block matching gave the
-# better motion; a ZED-like 0.12 m pair has 30, where semi-global matching gave both the
-# better motion and a depth image twice as good (docs/odometer_accuracy.md).
+# better motion; a ZED-like 0.12 m pair has 30, where semi-global matching gave a depth
+# image twice as good, and through one-ray renders the better motion too (through 3x3 rays
+# block matching's motion is the better one: docs/odometer_accuracy.md).
 AUTO_BLOCK_MIN_FX_BASELINE_PX = 60.0
 
 
