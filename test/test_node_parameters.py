@@ -87,6 +87,11 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
         ),
         ("stereo_matcher", "block", lambda node: node.odometer.config.stereo_matcher == "block"),
         (
+            "alignment_matcher",
+            "block",
+            lambda node: node.odometer.config.alignment_matcher == "block",
+        ),
+        (
             "stereo_subpixel_iterations",
             0,
             lambda node: node.odometer.config.stereo_subpixel_iterations == 0,
@@ -130,6 +135,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "refine_full_size_iterations",
         "stereo_depth",
         "stereo_matcher",
+        "alignment_matcher",
         "stereo_subpixel_iterations",
         "stereo_prior_noise",
         "ground_floor",

@@ -282,6 +282,26 @@ def test_block_matches_are_aligned_under_as_measured(tmp_path):
         np.testing.assert_array_equal(on.t_odom_cam, off.t_odom_cam)
 
 
+def test_a_matcher_of_its_own_for_the_alignment_changes_the_motion_not_the_depth(road_frames):
+    """``alignment_matcher``: block matches to align under, semi-global ones for the depth."""
+    odometer = Odometer(tiny_model(), OdometerConfig(alignment_matcher="block"))
+    own = [
+        odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in road_frames
+    ]
+    assert odometer.stereo_fusion.config.matcher == "semi-global"
+    assert odometer.alignment_fusion.config.matcher == "block"
+    shared = _step_frames(OdometerConfig(), road_frames)
+    for on, off in zip(own, shared, strict=True):
+        np.testing.assert_array_equal(on.depth, off.depth)
+    assert not np.allclose(own[-1].t_odom_cam, shared[-1].t_odom_cam, atol=1e-6)
+    same = Odometer(tiny_model(), OdometerConfig(alignment_matcher="semi-global"))
+    for f in road_frames[:2]:
+        same.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline)
+    assert same.alignment_fusion is None  # the depth image's matcher already: no second one
+    with pytest.raises(ValueError, match="alignment_matcher"):
+        OdometerConfig(alignment_matcher="sgbm")
+
+
 def test_the_ground_floor_texture_is_checked():
     with pytest.raises(ValueError, match="ground_floor_texture must be"):
         OdometerConfig(ground_floor_texture=-1.0)

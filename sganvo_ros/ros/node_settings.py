@@ -27,7 +27,12 @@ from sganvo_ros.ros.conversion import (
     FORWARD_OPTICAL_ROTATION,
 )
 from sganvo_ros.vo.network_input import INPUT_FITS
-from sganvo_ros.vo.odometer import ALIGNMENT_DIRECTIONS, OdometerConfig
+from sganvo_ros.vo.odometer import (
+    ALIGNMENT_DIRECTIONS,
+    ALIGNMENT_MATCHER_CHOICES,
+    SAME_MATCHER,
+    OdometerConfig,
+)
 from sganvo_ros.vo.stereo_depth import AUTO_MATCHER, MATCHER_CHOICES
 
 TOPIC_PARAMETERS = (
@@ -152,6 +157,14 @@ class NodeSettings:
     stereo_matcher: str = field(
         default=AUTO_MATCHER,
         **_doc("stereo matcher: auto (by fx * baseline), block or semi-global", live=True),
+    )
+    alignment_matcher: str = field(
+        default=SAME_MATCHER,
+        **_doc(
+            "the alignment's matcher: same (the depth image's), block or semi-global; block "
+            "drifts less through a narrow pair, semi-global keeps the depth image",
+            live=True,
+        ),
     )
     stereo_subpixel_iterations: int = field(
         default=1,
@@ -396,6 +409,10 @@ class NodeSettings:
                 self.stereo_matcher in MATCHER_CHOICES,
                 " or ".join(MATCHER_CHOICES),
             ),
+            "alignment_matcher": (
+                self.alignment_matcher in ALIGNMENT_MATCHER_CHOICES,
+                " or ".join(ALIGNMENT_MATCHER_CHOICES),
+            ),
             "alignment_directions": (
                 self.alignment_directions in ALIGNMENT_DIRECTIONS,
                 " or ".join(ALIGNMENT_DIRECTIONS),
@@ -466,6 +483,7 @@ class NodeSettings:
             refine_full_size_iterations=self.refine_full_size_iterations,
             stereo_depth=self.stereo_depth,
             stereo_matcher=self.stereo_matcher,
+            alignment_matcher=self.alignment_matcher,
             stereo_subpixel_iterations=self.stereo_subpixel_iterations,
             stereo_prior_noise=self.stereo_prior_noise,
             ground_floor=self.ground_floor,

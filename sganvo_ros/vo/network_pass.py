@@ -48,11 +48,14 @@ class StereoMeasurement:
     """A pair's stereo matches (px, NaN = none), at the view's and the network's size.
 
     ``floor``: the ground fitted to them (``OdometerConfig.ground_floor``), or None.
+    ``alignment_px``: the view's matches by the alignment's own matcher
+    (``OdometerConfig.alignment_matcher``), or None when the alignment takes ``view_px``.
     """
 
     view_px: np.ndarray
     network_px: np.ndarray
     floor: GroundFloor | None
+    alignment_px: np.ndarray | None = None
 
 
 class StereoResult(Protocol):

@@ -91,6 +91,7 @@ from sganvo_ros.vo.stereo_depth import (
     AUTO_BLOCK_MIN_FX_BASELINE_PX,
     AUTO_MATCHER,
     MATCHER_CHOICES,
+    MATCHERS,
     StereoDepthConfig,
     StereoDepthFusion,
     auto_matcher,
@@ -98,6 +99,8 @@ from sganvo_ros.vo.stereo_depth import (
 from sganvo_ros.vo.two_way import inverse_step_covariance, midpoint, midpoint_terms
 
 CovarianceTerms = tuple[np.ndarray, np.ndarray, np.ndarray]  # photometric, depth, offset
+SAME_MATCHER = "same"  # the alignment aligns under the depth image's matches
+ALIGNMENT_MATCHER_CHOICES = (SAME_MATCHER, *MATCHERS)
 LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
 MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
 AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
@@ -200,6 +203,13 @@ class OdometerConfig:
     denser depth; the better motion on a narrow pair through one-ray renders) or ``auto``
     (the default: by the rig,
     :func:`~sganvo_ros.vo.stereo_depth.auto_matcher`); ``docs/odometer_accuracy.md``.
+    ``alignment_matcher``: ``same`` (the default: the alignment aligns under the depth
+    image's matches), or ``block`` / ``semi-global``, a matcher of its own for the
+    alignment's matches, so that the motion and the depth image each take the better one
+    (through a narrow pair and pixels that integrate the light, ``block`` aligns with 1.4
+    to 6 times less drift while semi-global matching keeps the depth image; the step
+    covariance then takes the alignment matcher's noise, calibrated for block matching on
+    KITTI's rig only).
     ``stereo_subpixel_iterations``: Gauss-Newton steps that refine each matched disparity
     to a fraction of a pixel on the pair itself (0 = the matcher's own interpolation, whose
     bias made every step short; :mod:`sganvo_ros.vo.subpixel_disparity`).
@@ -245,6 +255,7 @@ class OdometerConfig:
     slow_blur_px: float = 1.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
+    alignment_matcher: str = SAME_MATCHER
     stereo_subpixel_iterations: int = 1
     stereo_prior_noise: float = 0.15
     ground_floor: bool = True
@@ -304,6 +315,11 @@ class OdometerConfig:
             raise ValueError(
                 f"alignment_directions must be one of {ALIGNMENT_DIRECTIONS}, got "
                 f"{self.alignment_directions!r}"
+            )
+        if self.alignment_matcher not in ALIGNMENT_MATCHER_CHOICES:
+            raise ValueError(
+                f"alignment_matcher must be one of {ALIGNMENT_MATCHER_CHOICES}, got "
+                f"{self.alignment_matcher!r}"
             )
         if self.stereo_matcher not in MATCHER_CHOICES:
             raise ValueError(
@@ -371,9 +387,20 @@ class OdometerConfig:
             prior_noise=self.stereo_prior_noise,
         )
 
+    def alignment_stereo(self, fx_baseline_px: float) -> StereoDepthConfig:
+        """Return the settings of the matcher whose matches the alignment aligns under."""
+        stereo = self.stereo(fx_baseline_px)
+        if self.alignment_matcher == SAME_MATCHER:
+            return stereo
+        return replace(stereo, matcher=self.alignment_matcher)
+
     def stereo_noise(self, fx_baseline_px: float) -> StereoNoise:
-        """Return the covariance's disparity noise for a rig of this ``fx * baseline``."""
-        return self.matcher_noise(self.stereo(fx_baseline_px).matcher)
+        """Return the covariance's disparity noise for a rig of this ``fx * baseline``.
+
+        The noise of the alignment's matches (``alignment_matcher``), which the motion's
+        error comes from.
+        """
+        return self.matcher_noise(self.alignment_stereo(fx_baseline_px).matcher)
 
     def matcher_noise(self, matcher: str) -> StereoNoise:
         """Return the covariance's disparity noise under ``matcher`` (block or semi-global).
@@ -498,6 +525,8 @@ class Odometer:
         self.reset_every = window if config.reset_every == -1 else config.reset_every
         self.refinement = config.refinement()
         self.stereo_fusion: StereoDepthFusion | None = None  # made for the first stereo frame
+        # the alignment's own matcher (``alignment_matcher``), None: it takes stereo_fusion's
+        self.alignment_fusion: StereoDepthFusion | None = None
 
     @classmethod
     def from_checkpoint(
@@ -608,7 +637,7 @@ class Odometer:
         stereo = None
         if right_small is not None and self.config.stereo_depth:
             fusion = self._prepare_stereo_fusion(float(k_net[0, 0]) * base, view.scale)
-            job = (self._measure, fusion, view, left_small, k_net, base)
+            job = (self._measure, fusion, self.alignment_fusion, view, left_small, k_net, base)
             if self.config.stereo_beside_network:
                 stereo = self._stereo_thread().submit(*job)
             else:
@@ -665,12 +694,15 @@ class Odometer:
             view = network_pass.view
             fx_baseline = float(view.intrinsics[0, 0]) * base  # the aligned view's px m
             if network_pass.stereo is not None:
+                fx_baseline_net = float(k_net[0, 0]) * base
                 measurement = network_pass.stereo.result()
                 measured_px = measurement.view_px
+                if measurement.alignment_px is not None:
+                    measured_px = measurement.alignment_px
                 if (
                     self.config.ground_floor_alignment
                     and measurement.floor is not None
-                    and self.stereo_fusion.config.matcher == "semi-global"
+                    and self.config.alignment_stereo(fx_baseline_net).matcher == "semi-global"
                     and measured_px.shape == measurement.network_px.shape  # the network's view
                 ):
                     measured_px = measurement.floor.hold_matches(measured_px)
@@ -793,12 +825,24 @@ class Odometer:
         )
 
     def _prepare_stereo_fusion(self, fx_baseline_px: float, scale: float) -> StereoDepthFusion:
-        """Build the matcher the config names for this rig and alignment width, once."""
+        """Build the matchers the config names for this rig and alignment width, once.
+
+        The alignment's own (``alignment_matcher``) goes in ``alignment_fusion``, None when
+        it is the depth image's.
+        """
         config = self.config.stereo(fx_baseline_px)
         search_px = self.max_disparity_px * scale
         fusion = self.stereo_fusion
         if fusion is None or fusion.config != config or fusion.max_disparity_px != search_px:
             fusion = self.stereo_fusion = StereoDepthFusion(search_px, config)
+        aligned = self.config.alignment_stereo(fx_baseline_px)
+        alignment = self.alignment_fusion
+        if aligned == config:
+            self.alignment_fusion = None
+        elif alignment is None or alignment.config != aligned or (
+            alignment.max_disparity_px != search_px
+        ):
+            self.alignment_fusion = StereoDepthFusion(search_px, aligned)
         return fusion
 
     def _stereo_thread(self) -> ThreadPoolExecutor:
@@ -810,6 +854,7 @@ class Odometer:
     def _measure(
         self,
         fusion: StereoDepthFusion,
+        alignment_fusion: StereoDepthFusion | None,
         view: AlignmentView,
         left_small: np.ndarray,
         k_net: torch.Tensor,
@@ -817,9 +862,13 @@ class Odometer:
     ) -> StereoMeasurement:
         """Match the view's pair, and fit the ground floor (``ground_floor``) to the matches.
 
-        All of it needs the images alone, so it may run beside the network.
+        ``alignment_fusion``: the alignment's own matcher, or None. All of it needs the
+        images alone, so it may run beside the network.
         """
         view_px = fusion.measure(view.left, view.right)
+        alignment_px = None
+        if alignment_fusion is not None:
+            alignment_px = alignment_fusion.measure(view.left, view.right)
         size = (self.network_width, self.network_height)
         network_px = view_px if view_px.shape[::-1] == size else shrink_disparity(view_px, size)
         floor = None
@@ -832,7 +881,7 @@ class Odometer:
                 float(k[0, 0]) * baseline,
                 self.config.ground_floor_texture,
             )
-        return StereoMeasurement(view_px, network_px, floor)
+        return StereoMeasurement(view_px, network_px, floor, alignment_px)
 
     def _fuse_stereo(
         self, measurement: StereoMeasurement, disparity: torch.Tensor
