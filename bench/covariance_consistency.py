@@ -149,7 +149,8 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
             frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
         )
         if odometer.config.stereo_depth and odometer.stereo_fusion is not None:
-            matcher = odometer.stereo_fusion.config.matcher
+            # the matcher whose matches the alignment aligned under: its noise is the step's
+            matcher = (odometer.alignment_fusion or odometer.stereo_fusion).config.matcher
         if estimate.covariance_source in ("first", "lost"):
             result.unscored.skip(estimate.covariance_source)
         else:
