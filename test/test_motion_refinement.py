@@ -58,10 +58,8 @@ def test_recovers_the_true_motion_from_a_perturbed_start(pairs):
         assert end_r < 2e-3 and end_r < start_r / 5
 
 
-def test_a_couple_of_full_size_steps_after_the_coarse_levels_recover_the_motion(
-    pairs, monkeypatch
-):
-    """``full_size_iterations`` caps the full-size level only, and two steps there suffice."""
+def _step_widths(monkeypatch) -> list[int]:
+    """Return a list that gathers the image width of every Gauss-Newton step from now on."""
     widths = []
     original = motion_refinement._gauss_newton_step
 
@@ -70,6 +68,14 @@ def test_a_couple_of_full_size_steps_after_the_coarse_levels_recover_the_motion(
         return original(source, *args)
 
     monkeypatch.setattr(motion_refinement, "_gauss_newton_step", counting)
+    return widths
+
+
+def test_a_couple_of_full_size_steps_after_the_coarse_levels_recover_the_motion(
+    pairs, monkeypatch
+):
+    """``full_size_iterations`` caps the full-size level only, and two steps there suffice."""
+    widths = _step_widths(monkeypatch)
     generator = torch.Generator().manual_seed(1)
     config = RefinementConfig(full_size_iterations=2)
     for previous, current, depth, k, truth in pairs:
@@ -90,14 +96,7 @@ def test_a_looser_test_above_full_size_saves_coarse_steps_and_keeps_the_motion(
     pairs, monkeypatch
 ):
     """``coarse_tolerance`` stops the coarse levels sooner; full size takes the motion on."""
-    widths = []
-    original = motion_refinement._gauss_newton_step
-
-    def counting(source, *args):
-        widths.append(source.shape[-1])
-        return original(source, *args)
-
-    monkeypatch.setattr(motion_refinement, "_gauss_newton_step", counting)
+    widths = _step_widths(monkeypatch)
     generator = torch.Generator().manual_seed(2)
     coarse_steps = {1.0: 0, 4.0: 0}
     for previous, current, depth, k, truth in pairs:
