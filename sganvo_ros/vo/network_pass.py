@@ -48,14 +48,15 @@ class StereoMeasurement:
     """A pair's stereo matches (px, NaN = none), at the view's and the network's size.
 
     ``floor``: the ground fitted to them (``OdometerConfig.ground_floor``), or None.
-    ``alignment_px``: the view's matches by the alignment's own matcher
-    (``OdometerConfig.alignment_matcher``), or None when the alignment takes ``view_px``.
+    ``alignment_px``: the view's matches the alignment aligns under: by its own matcher
+    (``OdometerConfig.alignment_matcher``) or ``view_px``, held at the floor where
+    ``ground_floor_alignment`` asks.
     """
 
     view_px: np.ndarray
     network_px: np.ndarray
     floor: GroundFloor | None
-    alignment_px: np.ndarray | None = None
+    alignment_px: np.ndarray
 
 
 class StereoResult(Protocol):

@@ -694,18 +694,8 @@ class Odometer:
             view = network_pass.view
             fx_baseline = float(view.intrinsics[0, 0]) * base  # the aligned view's px m
             if network_pass.stereo is not None:
-                fx_baseline_net = float(k_net[0, 0]) * base
                 measurement = network_pass.stereo.result()
-                measured_px = measurement.view_px
-                if measurement.alignment_px is not None:
-                    measured_px = measurement.alignment_px
-                if (
-                    self.config.ground_floor_alignment
-                    and measurement.floor is not None
-                    and self.config.alignment_stereo(fx_baseline_net).matcher == "semi-global"
-                    and measured_px.shape == measurement.network_px.shape  # the network's view
-                ):
-                    measured_px = measurement.floor.hold_matches(measured_px)
+                measured_px = measurement.alignment_px
                 measured = float(np.isfinite(measured_px).mean())
                 disparity = self._fuse_stereo(measurement, disparity)
                 fx = k_net[0, 0].reshape(1, 1, 1, 1)
@@ -860,15 +850,14 @@ class Odometer:
         k_net: torch.Tensor,
         baseline: float,
     ) -> StereoMeasurement:
-        """Match the view's pair, and fit the ground floor (``ground_floor``) to the matches.
+        """Match the view's pair, fit the ground floor, and choose the alignment's matches.
 
         ``alignment_fusion``: the alignment's own matcher, or None. All of it needs the
         images alone, so it may run beside the network.
         """
         view_px = fusion.measure(view.left, view.right)
-        alignment_px = None
-        if alignment_fusion is not None:
-            alignment_px = alignment_fusion.measure(view.left, view.right)
+        aligned = fusion if alignment_fusion is None else alignment_fusion
+        alignment_px = view_px if aligned is fusion else aligned.measure(view.left, view.right)
         size = (self.network_width, self.network_height)
         network_px = view_px if view_px.shape[::-1] == size else shrink_disparity(view_px, size)
         floor = None
@@ -881,6 +870,13 @@ class Odometer:
                 float(k[0, 0]) * baseline,
                 self.config.ground_floor_texture,
             )
+        if (
+            floor is not None
+            and self.config.ground_floor_alignment
+            and aligned.config.matcher == "semi-global"  # block leaves weak texture unmatched
+            and alignment_px.shape == network_px.shape  # the ground's view, the network's
+        ):
+            alignment_px = floor.hold_matches(alignment_px)
         return StereoMeasurement(view_px, network_px, floor, alignment_px)
 
     def _fuse_stereo(
