@@ -5,11 +5,16 @@ This runs the odometer over drives of ``config/shipped_drives.yaml`` (rendered i
 ``--data`` when missing) and compares each frame's motion error with its reported
 covariance (:mod:`sganvo_ros.evaluate.consistency`):
 
-1. **Calibration**, for each stereo matcher on drives it runs on: block matching on
-   training drives of KITTI's rig (``--calibrate``) and, as a set of their own, on two
-   drives of KITTI's rig that wait and then creep off (``--calibrate-creep``); semi-global
-   matching on drives through three robot rigs (``--calibrate-rigs``), both rendered here
-   with seeds of their own. The alignment's covariance is ``kappa sigma^2 H^-1`` plus the
+1. **Calibration**, for each stereo matcher and pair (wide or narrow,
+   :func:`~sganvo_ros.vo.stereo_depth.stereo_pair`) on drives the alignment runs it on:
+   block matching on a wide pair on training drives of KITTI's rig (``--calibrate``) and,
+   as a set of their own, on two drives of KITTI's rig that wait and then creep off
+   (``--calibrate-creep``); block matching on a narrow pair, the default's alignment there,
+   on a drive through each of three robot rigs through pixels that integrate the light
+   (``--calibrate-narrow``, 3x3 rays a pixel, a set each); semi-global matching on drives
+   through the same rigs (``--calibrate-rigs``, one ray, aligned under semi-global matches by
+   ``alignment_matcher: semi-global``), all rendered here with seeds of their own. The
+   alignment's covariance is ``kappa sigma^2 H^-1`` plus the
    depth's terms of a disparity noise of ``sigma_d`` px at each pixel and of one disparity
    offset of ``sigma_c`` px shared by all (:mod:`sganvo_ros.vo.covariance`). ``kappa`` (one
    for all) and each matcher's ``sigma_d`` and ``sigma_c`` are fitted so that the median
@@ -28,8 +33,9 @@ covariance (:mod:`sganvo_ros.evaluate.consistency`):
 2. **Consistency**, on the held-out test drives (``--test``) and on held-out drives through
    robot stereo rigs (``--rig-test``, rendered here with seeds of their own: a ZED-, a
    RealSense- and an OAK-D-like camera, and a ZED and KITTI's rig on a robot that waits,
-   then creeps, the latter also through pixels that integrate the light, 3x3 rays each), one
-   row per covariance: the network alone (the paper's method, no refinement and no fusion)
+   then creeps, the latter also through pixels that integrate the light, 3x3 rays each, and
+   the three robot rigs at speed again through 3x3 rays, a pool of their own), one row per
+   covariance: the network alone (the paper's method, no refinement and no fusion)
    with the fixed fallback, which is all it has; the default odometer with the fixed
    fallback, with the photometric term alone (``sigma^2 H^-1``), with the previous version's
    factors (one ``sigma_d`` of 1.7 px for every matcher, no offset), with the factors fitted
@@ -72,7 +78,7 @@ from sganvo_ros.evaluate.consistency import CovarianceConsistency, motion_error
 from sganvo_ros.evaluate.table import format_table
 from sganvo_ros.vo.covariance import StereoNoise, calibrated_covariance
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig, fixed_step_covariance
-from sganvo_ros.vo.stereo_depth import MATCHERS
+from sganvo_ros.vo.stereo_depth import MATCHERS, PAIRS
 
 LOG = logging.getLogger("covariance_consistency")
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,7 +98,8 @@ CREEP_CALIBRATIONS = (
     ("creep_kitti_5300", "kitti", "slow_start", 5300, None, 1),
     ("creep_kitti_5301", "kitti", "slow_start", 5301, None, 1),
 )
-# The same for semi-global matching, which the robot rigs get: two drives through each.
+# The same for semi-global matching (``alignment_matcher: semi-global``): two drives through
+# each robot rig.
 RIG_CALIBRATIONS = (
     ("cal_zed", "zed", "random", 5210, None, 1),
     ("cal_d435", "realsense_d435", "random", 5211, None, 1),
@@ -101,12 +108,20 @@ RIG_CALIBRATIONS = (
     ("cal_d435_b", "realsense_d435", "random", 5214, None, 1),
     ("cal_oak_d_b", "oak_d", "random", 5215, None, 1),
 )
-# The same fields: held-out rig drives. The last two are scored on their own, outside the
-# pools, which stay comparable with earlier runs. slow_start_kitti_3x3 is slow_start_kitti
-# again through pixels that integrate the light (3x3 rays each): the one-ray renderer's
-# aliased edges jump as the camera moves by a fraction of a pixel, and at a creep that, not
-# the odometer, is most of the error. zed_320 is a ZED at half size, narrower than the
-# network's 416 px, whose image is enlarged before matching.
+# The same for block matching on a narrow pair, the default's there: one drive through each
+# robot rig, through pixels that integrate the light (3x3 rays each), as a real camera's.
+NARROW_CALIBRATIONS = (
+    ("cal_zed_3x3", "zed", "random", 5210, None, 3),
+    ("cal_d435_3x3", "realsense_d435", "random", 5211, None, 3),
+    ("cal_oak_d_3x3", "oak_d", "random", 5212, None, 3),
+)
+# The same fields: held-out rig drives. slow_start_kitti_3x3 and zed_320 are scored on their
+# own, outside the pools, which stay comparable with earlier runs; the last three, the
+# at-speed robot rigs through 3x3 rays, are a pool of their own. slow_start_kitti_3x3 is
+# slow_start_kitti again through pixels that integrate the light (3x3 rays each): the
+# one-ray renderer's aliased edges jump as the camera moves by a fraction of a pixel, and
+# at a creep that, not the odometer, is most of the error. zed_320 is a ZED at half size,
+# narrower than the network's 416 px, whose image is enlarged before matching.
 RIG_TESTS = (
     ("zed", "zed", "random", 5200, None, 1),
     ("d435", "realsense_d435", "random", 5201, None, 1),
@@ -115,7 +130,11 @@ RIG_TESTS = (
     ("slow_start_kitti", "kitti", "slow_start", 5204, None, 1),
     ("slow_start_kitti_3x3", "kitti", "slow_start", 5204, None, 3),
     ("zed_320", "zed", "random", 5221, (320, 240), 1),
+    ("zed_3x3", "zed", "random", 5200, None, 3),
+    ("d435_3x3", "realsense_d435", "random", 5201, None, 3),
+    ("oak_d_3x3", "oak_d", "random", 5202, None, 3),
 )
+NOISE_KEYS = tuple(itertools.product(MATCHERS, PAIRS))  # every (matcher, pair) calibrated
 CHI2_MEDIAN = {3: 2.365973884375338, 6: 5.348120627447122}  # chi-square's, by degrees of freedom
 
 
@@ -128,7 +147,9 @@ class Frame:
     # photometric, depth-noise and depth-offset terms; None: the fixed fallback
     terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None
     fixed: np.ndarray  # the fixed fallback for this frame
-    matcher: str | None  # the drive's stereo matcher, whose noise it takes; None: no stereo
+    # the alignment's matcher and the rig's pair (stereo_pair), whose noise it takes; None:
+    # no stereo
+    noise_key: tuple[str, str] | None
 
 
 @dataclass
@@ -142,7 +163,7 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
     odometer.reset()
     result = DrivePass()
     previous_gt = None
-    matcher = None
+    noise_key = None
     for position in tqdm(range(min(frames, len(sequence))), desc="frames", leave=False):
         frame = sequence.frame(position)
         estimate = odometer.step(
@@ -151,6 +172,7 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
         if odometer.config.stereo_depth and odometer.stereo_fusion is not None:
             # the matcher whose matches the alignment aligned under: its noise is the step's
             matcher = (odometer.alignment_fusion or odometer.stereo_fusion).config.matcher
+            noise_key = (matcher, odometer.stereo_pair)
         if estimate.covariance_source in ("first", "lost"):
             result.unscored.skip(estimate.covariance_source)
         else:
@@ -160,7 +182,7 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
                     np.linalg.inv(previous_gt) @ frame.gt_pose,
                     estimate.step_covariance_terms,
                     fixed_step_covariance(odometer.config, estimate.stereo_residual),
-                    matcher,
+                    noise_key,
                 )
             )
         if estimate.covariance_source != "lost":
@@ -170,21 +192,25 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
 
 @dataclass(frozen=True)
 class Factors:
-    """The covariance's calibrated factors: ``covariance_scale`` and each matcher's noise."""
+    """The covariance's calibrated factors: ``covariance_scale`` and each noise, by key.
+
+    A key is a matcher and a pair (:func:`~sganvo_ros.vo.stereo_depth.stereo_pair`).
+    """
 
     scale: float
-    noise: dict[str, StereoNoise]
+    noise: dict[tuple[str, str], StereoNoise]
 
     @classmethod
     def shipped(cls, config: OdometerConfig) -> Factors:
-        return cls(config.covariance_scale, {m: config.matcher_noise(m) for m in MATCHERS})
+        noise = {key: config.matcher_noise(*key) for key in NOISE_KEYS}
+        return cls(config.covariance_scale, noise)
 
     def label(self) -> str:
-        def one(matcher: str) -> str:
-            noise = self.noise[matcher]
+        def one(key: tuple[str, str]) -> str:
+            noise = self.noise[key]
             return (
-                f"{matcher}: sigma_d {noise.stddev_px:.3g} px, sigma_c {noise.offset_px:.3g} "
-                f"px, decorrelation {noise.decorrelation:.3g}"
+                f"{' '.join(key)}: sigma_d {noise.stddev_px:.3g} px, sigma_c "
+                f"{noise.offset_px:.3g} px, decorrelation {noise.decorrelation:.3g}"
             )
 
         return f"kappa {self.scale:.3g}; " + "; ".join(one(m) for m in self.noise)
@@ -194,7 +220,7 @@ def calibrated(frame: Frame, factors: Factors) -> np.ndarray:
     """Return the covariance the odometer reports for this frame with these factors."""
     if frame.terms is None:
         return frame.fixed
-    return calibrated_covariance(*frame.terms, factors.scale, factors.noise[frame.matcher])
+    return calibrated_covariance(*frame.terms, factors.scale, factors.noise[frame.noise_key])
 
 
 def _chi2_miss(covariance: np.ndarray, errors: np.ndarray, part: slice) -> float:
@@ -230,51 +256,53 @@ def _grid_search(miss: Callable[..., float], grids: list[np.ndarray]) -> tuple[f
     return tuple(float(value) for value in best)
 
 
-def fit_factors(frame_sets: dict[str, list[list[Frame]]], offset: bool = True) -> Factors:
-    """Fit the factors on sets of calibration frames, by the matcher they were matched with.
+def fit_factors(
+    frame_sets: dict[tuple[str, str], list[list[Frame]]], offset: bool = True
+) -> Factors:
+    """Fit the factors on sets of calibration frames, by their noise key (matcher and pair).
 
-    ``kappa`` (shared) and each matcher's ``sigma_d`` and ``sigma_c`` (0 without
+    ``kappa`` (shared) and each key's ``sigma_d`` and ``sigma_c`` (0 without
     ``offset``) whose median translation and rotation NEES match chi-square's, then each
-    matcher's decorrelation whose median NEES of all six axes does; each set's misses
+    key's decorrelation whose median NEES of all six axes does; each set's misses
     count on their own, so a small set is not outvoted. A set of a camera that creeps is
     what fixes ``kappa``: at speed the depth's terms dominate and any ``kappa`` from 0.01 to
     0.5 fits as well, while without parallax the photometric term is all there is.
     """
     sets = {
-        matcher: [_stacked(frames) for frames in group] for matcher, group in frame_sets.items()
+        key: [_stacked(frames) for frames in group] for key, group in frame_sets.items()
     }
     parts = [slice(0, 3), slice(3, 6)]
     offsets = DISPARITY_OFFSETS if offset else np.zeros(1)
 
-    def miss(matcher: str, kappa: float, noise: StereoNoise, over: list[slice]) -> float:
+    def miss(key: tuple[str, str], kappa: float, noise: StereoNoise, over: list[slice]) -> float:
         return sum(
             _chi2_miss(calibrated_covariance(*terms, kappa, noise), errors, part)
-            for *terms, errors in sets[matcher]
+            for *terms, errors in sets[key]
             for part in over
         )
 
-    def noise_at(matcher: str, kappa: float, grids: list[np.ndarray]) -> StereoNoise:
+    def noise_at(key: tuple[str, str], kappa: float, grids: list[np.ndarray]) -> StereoNoise:
         def noise_miss(stddev: float, offset_px: float) -> float:
-            return miss(matcher, kappa, StereoNoise(stddev, offset_px, 0.0), parts)
+            return miss(key, kappa, StereoNoise(stddev, offset_px, 0.0), parts)
 
         return StereoNoise(*_grid_search(noise_miss, grids), 0.0)
 
     def kappa_miss(kappa: float) -> float:
         return sum(
-            miss(m, kappa, noise_at(m, kappa, [DISPARITY_STDDEVS, offsets]), parts) for m in sets
+            miss(k, kappa, noise_at(k, kappa, [DISPARITY_STDDEVS, offsets]), parts) for k in sets
         )
 
     (kappa,) = _grid_search(kappa_miss, [KAPPAS])
     noise = {}
-    for matcher in sets:
-        fitted = noise_at(matcher, kappa, [DISPARITY_STDDEVS, offsets])
+    for key in sets:
+        fitted = noise_at(key, kappa, [DISPARITY_STDDEVS, offsets])
         share = min(
             DECORRELATIONS,
             key=lambda d: miss(
-                matcher, kappa, dataclasses.replace(fitted, decorrelation=d), [slice(0, 6)]
+                key, kappa, dataclasses.replace(fitted, decorrelation=d), [slice(0, 6)]
             ),
         )
-        noise[matcher] = dataclasses.replace(fitted, decorrelation=float(share))
+        noise[key] = dataclasses.replace(fitted, decorrelation=float(share))
     return Factors(kappa, noise)
 
 
@@ -343,6 +371,11 @@ def main() -> int:
         "--calibrate-rigs", nargs="*", default=[name for name, *_ in RIG_CALIBRATIONS],
         help="drives through robot rigs, rendered here: semi-global matching's calibration set",
     )  # fmt: skip
+    parser.add_argument(
+        "--calibrate-narrow", nargs="*", default=[name for name, *_ in NARROW_CALIBRATIONS],
+        help="drives through robot rigs, 3x3 rays a pixel, rendered here: block matching's "
+        "calibration set on a narrow pair",
+    )  # fmt: skip
     parser.add_argument("--calibration-frames", type=int, default=150)
     parser.add_argument("--frames", type=int, default=300, help="frames of each test drive")
     parser.add_argument(
@@ -368,7 +401,9 @@ def main() -> int:
 
     def rig_pass(name: str, frames: int) -> DrivePass:
         _, rig, profile, seed, size, samples = next(
-            r for r in (*RIG_TESTS, *CREEP_CALIBRATIONS, *RIG_CALIBRATIONS) if r[0] == name
+            r
+            for r in (*RIG_TESTS, *CREEP_CALIBRATIONS, *RIG_CALIBRATIONS, *NARROW_CALIBRATIONS)
+            if r[0] == name
         )
         root = args.rig_data / f"{name}_{frames}"
         if not (root / "poses" / "00.txt").is_file():
@@ -393,15 +428,23 @@ def main() -> int:
 
     calibration = [drive_pass(name, args.calibration_frames) for name in args.calibrate]
     creeps = [rig_pass(name, args.calibration_frames) for name in args.calibrate_creep]
+    narrow = [rig_pass(name, args.calibration_frames) for name in args.calibrate_narrow]
+    # semi-global matching is the alignment's only where it is asked for
+    odometer.reconfigure(dataclasses.replace(shipped, alignment_matcher="semi-global"))
     rigs = [rig_pass(name, args.calibration_frames) for name in args.calibrate_rigs]
-    sets: dict[str, list[list[Frame]]] = {}
-    for group in (calibration, creeps, rigs):
+    odometer.reconfigure(shipped)
+    sets: dict[tuple[str, str], list[list[Frame]]] = {}
+    # a set for each narrow rig: the narrowest pair's errors are the largest, and a set of its
+    # own keeps it from being outvoted
+    for group in (calibration, creeps, rigs, *([drive] for drive in narrow)):
         frames = [f for p in group for f in p.frames]
-        for matcher in sorted({f.matcher for f in frames}):
-            sets.setdefault(matcher, []).append([f for f in frames if f.matcher == matcher])
+        for key in sorted({f.noise_key for f in frames}):
+            sets.setdefault(key, []).append([f for f in frames if f.noise_key == key])
     fitted = fit_factors(sets)
     fitted_without_offset = fit_factors(sets, offset=False)
-    names = [*args.calibrate, *args.calibrate_creep, *args.calibrate_rigs]
+    names = [
+        *args.calibrate, *args.calibrate_creep, *args.calibrate_rigs, *args.calibrate_narrow
+    ]  # fmt: skip
     LOG.info("fitted on %s: %s", ", ".join(names), fitted.label())
     tests = test_passes()
     odometer.reconfigure(network_config)
@@ -412,8 +455,8 @@ def main() -> int:
         shipped_factors.scale,
         {m: dataclasses.replace(n, decorrelation=0.0) for m, n in shipped_factors.noise.items()},
     )
-    photometric = Factors(1.0, {m: StereoNoise(0.0, 0.0, 0.0) for m in MATCHERS})
-    before = Factors(BEFORE_SCALE, dict.fromkeys(MATCHERS, BEFORE_NOISE))
+    photometric = Factors(1.0, dict.fromkeys(NOISE_KEYS, StereoNoise(0.0, 0.0, 0.0)))
+    before = Factors(BEFORE_SCALE, dict.fromkeys(NOISE_KEYS, BEFORE_NOISE))
     covariances = {
         "the network alone: fixed fallback": None,
         "default odometer: fixed fallback": lambda f: f.fixed,
@@ -435,16 +478,18 @@ def main() -> int:
     results: dict = {
         "fitted": {
             "scale": fitted.scale,
-            "noise": {m: dataclasses.asdict(n) for m, n in fitted.noise.items()},
+            "noise": {" ".join(k): dataclasses.asdict(n) for k, n in fitted.noise.items()},
         },
         "drives": {},
     }
     rows = []
     slow = {name for name, _, profile, *_ in RIG_TESTS if profile == "slow_start"}
     apart = {name for name, *_, size, samples in RIG_TESTS if samples > 1 or size is not None}
+    area = {name for name, rig, *_, samples in RIG_TESTS if samples > 1 and rig != "kitti"}
     pools = {
         "all KITTI-rig tests": args.test,
         "robot rigs at speed": [name for name in args.rig_test if name not in slow | apart],
+        "robot rigs at speed, 3x3 rays": [name for name in args.rig_test if name in area],
         "slow starts": [name for name in args.rig_test if name in slow - apart],
     }
     for drive in [*args.test, *args.rig_test, *(name for name, d in pools.items() if d)]:
@@ -468,10 +513,12 @@ def main() -> int:
     text = (
         f"Calibrated on {', '.join(args.calibrate)} and, creeping, "
         f"{', '.join(args.calibrate_creep) or 'none'} (KITTI's rig), and through robot rigs "
-        f"on {', '.join(args.calibrate_rigs) or 'none'} ({args.calibration_frames} frames "
-        f"each); scored on {', '.join(args.test)} ({args.frames} frames each) and "
-        f"through other rigs on {', '.join(args.rig_test) or 'none'} ({args.rig_frames} "
-        f"frames each); {machine}.\n\n{table}\n"
+        f"on {', '.join(args.calibrate_rigs) or 'none'} (aligned under semi-global "
+        f"matches) and {', '.join(args.calibrate_narrow) or 'none'} (3x3 rays a pixel) "
+        f"({args.calibration_frames} frames each); scored on {', '.join(args.test)} "
+        f"({args.frames} frames each) and through other rigs on "
+        f"{', '.join(args.rig_test) or 'none'} ({args.rig_frames} frames each); "
+        f"{machine}.\n\n{table}\n"
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".md").write_text(text)

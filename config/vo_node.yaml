@@ -78,11 +78,13 @@
                               # a narrow one (a ZED's 30), for the better depth image. Through
                               # pixels that integrate the light, block drifts less on a narrow
                               # pair too, for a worse depth image (docs/odometer_accuracy.md)
-    alignment_matcher: same   # [live] same, block or semi-global: the matcher whose matches
-                              # the alignment aligns under (same = the depth image's). block
-                              # drifts 1.4 to 6 times less through a narrow pair of pixels
-                              # that integrate the light, while semi-global matching keeps
-                              # the depth image (docs/odometer_accuracy.md)
+    alignment_matcher: auto   # [live] auto, block, semi-global or same (the depth image's,
+                              # the default before): the matcher whose matches the alignment
+                              # aligns under. auto: block, but the depth image's for a camera
+                              # narrower than the network (its enlarged image). block drifts
+                              # 1.4 to 6 times less than semi-global through a narrow pair of
+                              # pixels that integrate the light, while semi-global matching
+                              # keeps the depth image (docs/odometer_accuracy.md)
     stereo_subpixel_iterations: 1  # [live, 0..10] Gauss-Newton steps that refine each stereo
                               # match below a pixel on the pair itself; 0 = the matcher's own
                               # interpolation, whose bias made every step about 0.6 % short

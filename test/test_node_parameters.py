@@ -88,8 +88,8 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
         ("stereo_matcher", "block", lambda node: node.odometer.config.stereo_matcher == "block"),
         (
             "alignment_matcher",
-            "block",
-            lambda node: node.odometer.config.alignment_matcher == "block",
+            "semi-global",
+            lambda node: node.odometer.config.alignment_matcher == "semi-global",
         ),
         (
             "stereo_subpixel_iterations",

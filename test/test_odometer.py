@@ -22,7 +22,7 @@ from sganvo_ros.data import open_stereo_source
 from sganvo_ros.data.camera_rig import make_rig
 from sganvo_ros.data.kitti import KittiSequence
 from sganvo_ros.data.synth import synthesize
-from sganvo_ros.vo.covariance import compose_covariance
+from sganvo_ros.vo.covariance import CALIBRATED_STEREO_NOISE, compose_covariance
 from sganvo_ros.vo.network_input import cropped
 from sganvo_ros.vo.odometer import (
     LOST_VARIANCE,
@@ -240,10 +240,12 @@ def _step_frames(config: OdometerConfig, frames: list) -> list:
 def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(road_frames):
     """The floor moves untrusted pixels nearer.
 
-    Only the depth image changes: the alignment runs under the matches as measured.
+    Only the depth image changes: the alignment runs under the (semi-global) matches as
+    measured.
     """
-    floored = _step_frames(OdometerConfig(ground_floor_alignment=False), road_frames)
-    unfloored = _step_frames(OdometerConfig(ground_floor=False), road_frames)
+    same = OdometerConfig(alignment_matcher="same")
+    floored = _step_frames(replace(same, ground_floor_alignment=False), road_frames)
+    unfloored = _step_frames(replace(same, ground_floor=False), road_frames)
     for on, off in zip(floored, unfloored, strict=True):
         np.testing.assert_array_equal(on.t_odom_cam, off.t_odom_cam)
         assert np.all(on.depth <= off.depth * (1 + 1e-6))  # held before the ground, never beyond
@@ -253,8 +255,10 @@ def test_the_ground_floor_brings_the_depth_image_nearer_and_leaves_the_motion(ro
 
 
 def test_the_ground_floor_under_the_alignment_changes_the_motion_not_the_depth(road_frames):
-    under = _step_frames(OdometerConfig(), road_frames)  # the default
-    beside = _step_frames(OdometerConfig(ground_floor_alignment=False), road_frames)
+    """Semi-global matches under the alignment are held at the floor (the default) or not."""
+    same = OdometerConfig(alignment_matcher="same")
+    under = _step_frames(same, road_frames)
+    beside = _step_frames(replace(same, ground_floor_alignment=False), road_frames)
     for on, off in zip(under, beside, strict=True):
         np.testing.assert_array_equal(on.depth, off.depth)
     assert not np.allclose(under[-1].t_odom_cam, beside[-1].t_odom_cam, atol=1e-6)
@@ -283,14 +287,18 @@ def test_block_matches_are_aligned_under_as_measured(tmp_path):
 
 
 def test_a_matcher_of_its_own_for_the_alignment_changes_the_motion_not_the_depth(road_frames):
-    """``alignment_matcher``: block matches to align under, semi-global ones for the depth."""
-    odometer = Odometer(tiny_model(), OdometerConfig(alignment_matcher="block"))
+    """``alignment_matcher``: on a narrow pair, block matches to align under by default.
+
+    Semi-global matching's stay the depth image's.
+    """
+    odometer = Odometer(tiny_model(), OdometerConfig())
     own = [
         odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in road_frames
     ]
+    assert odometer.stereo_pair == "narrow"
     assert odometer.stereo_fusion.config.matcher == "semi-global"
     assert odometer.alignment_fusion.config.matcher == "block"
-    shared = _step_frames(OdometerConfig(), road_frames)
+    shared = _step_frames(OdometerConfig(alignment_matcher="same"), road_frames)
     for on, off in zip(own, shared, strict=True):
         np.testing.assert_array_equal(on.depth, off.depth)
     assert not np.allclose(own[-1].t_odom_cam, shared[-1].t_odom_cam, atol=1e-6)
@@ -356,6 +364,27 @@ def test_a_refined_step_carries_the_alignments_covariance_scaled_as_configured()
     assert all(
         e.step_covariance_terms is None for e in scaled if e.covariance_source != "alignment"
     )
+
+
+def test_the_covariance_takes_the_noise_of_the_alignments_matcher_on_the_rigs_pair():
+    """Block matches err otherwise on a narrow pair than on KITTI's wide one: a calibration each.
+
+    ``alignment_matcher: same`` on a narrow pair aligns under semi-global matches: theirs.
+    """
+    assert CALIBRATED_STEREO_NOISE["block", "narrow"] != CALIBRATED_STEREO_NOISE["block", "wide"]
+    default = OdometerConfig()
+    assert default.stereo_noise(130.0, 1.0) == CALIBRATED_STEREO_NOISE["block", "wide"]
+    assert default.stereo_noise(30.0, 1.0) == CALIBRATED_STEREO_NOISE["block", "narrow"]
+    # a camera narrower than the network: its enlarged image is aligned under the depth's
+    assert default.stereo_noise(30.0, 1.3) == CALIBRATED_STEREO_NOISE["semi-global", "narrow"]
+    block = OdometerConfig(alignment_matcher="block")
+    assert block.stereo_noise(30.0, 1.3) == CALIBRATED_STEREO_NOISE["block", "narrow"]
+    same = OdometerConfig(alignment_matcher="same")
+    assert same.stereo_noise(30.0, 1.0) == CALIBRATED_STEREO_NOISE["semi-global", "narrow"]
+    assert same.stereo_noise(130.0, 1.0) == CALIBRATED_STEREO_NOISE["block", "wide"]
+    chosen = OdometerConfig(covariance_disparity_offset_px=0.01).stereo_noise(30.0, 1.0)
+    assert chosen.offset_px == 0.01
+    assert chosen.stddev_px == CALIBRATED_STEREO_NOISE["block", "narrow"].stddev_px
 
 
 @pytest.mark.parametrize(
@@ -589,8 +618,10 @@ def _assert_starts_without_a_last_motion(call: dict) -> None:
 def test_the_refinement_aligns_under_the_measured_pixels_alone(monkeypatch):
     """Under the matches as measured, whatever the depth image averages them with."""
     calls = _recording_refinement(monkeypatch)
-    # one alignment a frame; the depth image keeps the matches as measured
-    forward = OdometerConfig(alignment_directions="forward", stereo_prior_noise=0.0)
+    # one alignment a frame, under the depth image's matcher, which keeps them as measured
+    forward = OdometerConfig(
+        alignment_directions="forward", alignment_matcher="same", stereo_prior_noise=0.0
+    )
     estimates = _run(Odometer(tiny_model(), forward), FRAMES[:3])
     aligned_under = [call["depth"] for call in calls]
     for depth, estimate in zip(aligned_under, estimates[1:], strict=True):

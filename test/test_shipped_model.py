@@ -152,7 +152,7 @@ def test_a_still_camera_stays_still_in_the_default_odometer(tmp_path, rig) -> No
 
 @pytest.fixture(scope="module")
 def zed_drive(tmp_path_factory) -> KittiSequence:
-    """50 frames through a ZED-like rig at speed (a narrow pair: semi-global matching)."""
+    """50 frames through a ZED-like rig at speed (a narrow pair: block matches aligned under)."""
     root = tmp_path_factory.mktemp("zed")
     synthesize(root, "00", 50, seed=5220, profile="random", rig=make_rig("zed"))
     return KittiSequence(root, "00")
@@ -183,11 +183,12 @@ def _step_consistency(drive: KittiSequence) -> dict:
 def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None:
     """A ZED-like rig at speed, through the node's default odometer: NEES near 1.
 
-    Semi-global matching gets its own calibrated noise, and a disparity offset carries the
-    step's length. With one noise fitted on KITTI's block matching (the version before) this
-    drive scored a mean NEES of 0.31 and a rotation part of 0.10: a yaw ten times too
-    uncertain for a filter. The shipped covariance scores 1.10 and 0.75 (aligned both ways,
-    as the default does through a narrow pair).
+    Block matching on a narrow pair gets its own calibrated noise (fitted through pixels that
+    integrate the light; this drive renders one ray a pixel), and a disparity offset carries
+    the step's length. With one noise fitted on KITTI's block matching (three versions ago)
+    this drive scored a mean NEES of 0.31 and a rotation part of 0.10: a yaw ten times too
+    uncertain for a filter. The shipped covariance scores 1.57 and 1.92 (aligned both ways,
+    as the default does through a narrow pair; under semi-global matches 1.11 and 0.77).
     """
     result = _step_consistency(zed_drive)
     assert result["frames"] >= 45, result["frames"]
@@ -224,7 +225,7 @@ def test_aligning_both_ways_lowers_the_step_error_through_a_narrow_pair(zed_driv
     """The default aligns both ways on a narrow pair: each step under two frames' depths.
 
     Their noises are independent, so the mean of the two alignments errs less than the
-    forward one alone (on this drive 8.0 against 10.8 mm a step).
+    forward one alone (on this drive 7.7 against 11.7 mm a step).
     """
 
     def mean_error(config: OdometerConfig) -> float:

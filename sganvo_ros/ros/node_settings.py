@@ -30,7 +30,6 @@ from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import (
     ALIGNMENT_DIRECTIONS,
     ALIGNMENT_MATCHER_CHOICES,
-    SAME_MATCHER,
     OdometerConfig,
 )
 from sganvo_ros.vo.stereo_depth import AUTO_MATCHER, MATCHER_CHOICES
@@ -159,10 +158,11 @@ class NodeSettings:
         **_doc("stereo matcher: auto (by fx * baseline), block or semi-global", live=True),
     )
     alignment_matcher: str = field(
-        default=SAME_MATCHER,
+        default=AUTO_MATCHER,
         **_doc(
-            "the alignment's matcher: same (the depth image's), block or semi-global; block "
-            "drifts less through a narrow pair, semi-global keeps the depth image",
+            "the alignment's matcher: auto (block, or the depth image's for a camera narrower "
+            "than the network), block, semi-global or same (the depth image's); block drifts "
+            "less through a narrow pair, semi-global keeps the depth image",
             live=True,
         ),
     )

@@ -55,12 +55,17 @@ class StereoNoise:
     decorrelation: float
 
 
-# Fitted by bench/covariance_consistency.py, each on drives its matcher runs on: block
-# matching on KITTI's rig (three drives at speed and two creeping), semi-global matching on
-# six through robot rigs (two each through a ZED-, a RealSense-D435- and an OAK-D-like camera).
-CALIBRATED_STEREO_NOISE: dict[str, StereoNoise] = {
-    "block": StereoNoise(stddev_px=1.35, offset_px=0.308, decorrelation=0.04),
-    "semi-global": StereoNoise(stddev_px=0.5, offset_px=0.0906, decorrelation=0.2),
+_SEMI_GLOBAL_NOISE = StereoNoise(stddev_px=0.5, offset_px=0.0906, decorrelation=0.2)
+# By (matcher, stereo_depth.stereo_pair), fitted by bench/covariance_consistency.py on
+# drives each runs on: block matching on a wide pair on KITTI's rig (three drives at speed
+# and two creeping), and on a narrow one through robot rigs whose pixels integrate the light
+# (a ZED-, a RealSense-D435- and an OAK-D-like camera, 3x3 rays a pixel); semi-global
+# matching on six drives through those rigs (one ray a pixel), which serves a wide pair too.
+CALIBRATED_STEREO_NOISE: dict[tuple[str, str], StereoNoise] = {
+    ("block", "wide"): StereoNoise(stddev_px=1.35, offset_px=0.308, decorrelation=0.04),
+    ("block", "narrow"): StereoNoise(stddev_px=0.213, offset_px=0.0405, decorrelation=0.2),
+    ("semi-global", "narrow"): _SEMI_GLOBAL_NOISE,
+    ("semi-global", "wide"): _SEMI_GLOBAL_NOISE,
 }
 
 

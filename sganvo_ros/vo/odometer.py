@@ -95,12 +95,13 @@ from sganvo_ros.vo.stereo_depth import (
     StereoDepthConfig,
     StereoDepthFusion,
     auto_matcher,
+    stereo_pair,
 )
 from sganvo_ros.vo.two_way import inverse_step_covariance, midpoint, midpoint_terms
 
 CovarianceTerms = tuple[np.ndarray, np.ndarray, np.ndarray]  # photometric, depth, offset
 SAME_MATCHER = "same"  # the alignment aligns under the depth image's matches
-ALIGNMENT_MATCHER_CHOICES = (SAME_MATCHER, *MATCHERS)
+ALIGNMENT_MATCHER_CHOICES = (AUTO_MATCHER, SAME_MATCHER, *MATCHERS)
 LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
 MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
 AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
@@ -146,8 +147,9 @@ class OdometerConfig:
     plus ``covariance_decorrelation`` times each axis's own variance (which caps the
     correlations between axes), all calibrated so that the normalised error is about 1
     (``bench/covariance_consistency.py``). The last three are -1 by default: the values
-    calibrated for the matcher in use (:data:`~sganvo_ros.vo.covariance.CALIBRATED_STEREO_NOISE`,
-    :meth:`stereo_noise`). A step the refinement
+    calibrated for the alignment's matcher on the rig's pair
+    (:data:`~sganvo_ros.vo.covariance.CALIBRATED_STEREO_NOISE`, :meth:`stereo_noise`). A step
+    the refinement
     did not run on or did not keep falls back to a diagonal one: standard deviations
     ``step_translation_stddev`` (m) and ``step_rotation_stddev`` (rad), both multiplied by
     ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given. A
@@ -201,15 +203,16 @@ class OdometerConfig:
     matcher, ``block`` (faster, and the better motion on a wide pair; on a narrow pair too
     through pixels that integrate the light, for a worse depth image), ``semi-global`` (a
     denser depth; the better motion on a narrow pair through one-ray renders) or ``auto``
-    (the default: by the rig,
-    :func:`~sganvo_ros.vo.stereo_depth.auto_matcher`); ``docs/odometer_accuracy.md``.
-    ``alignment_matcher``: ``same`` (the default: the alignment aligns under the depth
-    image's matches), or ``block`` / ``semi-global``, a matcher of its own for the
-    alignment's matches, so that the motion and the depth image each take the better one
-    (through a narrow pair and pixels that integrate the light, ``block`` aligns with 1.4
-    to 6 times less drift while semi-global matching keeps the depth image; the step
-    covariance then takes the alignment matcher's noise, calibrated for block matching on
-    KITTI's rig only).
+    (the default: by the rig, :func:`~sganvo_ros.vo.stereo_depth.auto_matcher`);
+    ``docs/odometer_accuracy.md``.
+    ``alignment_matcher``: the matcher whose matches the alignment aligns under, so that the
+    motion and the depth image each take the better one: ``block`` (on a wide pair the
+    depth image's too; through a narrow pair and pixels that integrate the light it aligns
+    with less drift than semi-global matches, while semi-global matching keeps the depth
+    image), ``semi-global``, ``same`` (the depth image's, ``stereo_matcher``: the default
+    before) or ``auto`` (the default): block on the camera's own pixels, ``same`` for a
+    camera narrower than the network, whose enlarged image block matching matches worse.
+    The step covariance takes the alignment matcher's noise on the rig's pair.
     ``stereo_subpixel_iterations``: Gauss-Newton steps that refine each matched disparity
     to a fraction of a pixel on the pair itself (0 = the matcher's own interpolation, whose
     bias made every step short; :mod:`sganvo_ros.vo.subpixel_disparity`).
@@ -255,7 +258,7 @@ class OdometerConfig:
     slow_blur_px: float = 1.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
-    alignment_matcher: str = SAME_MATCHER
+    alignment_matcher: str = AUTO_MATCHER
     stereo_subpixel_iterations: int = 1
     stereo_prior_noise: float = 0.15
     ground_floor: bool = True
@@ -326,7 +329,7 @@ class OdometerConfig:
                 f"stereo matcher must be one of {MATCHER_CHOICES}, got {self.stereo_matcher!r}"
             )
         check_input_fit(self.input_fit)
-        self.stereo(AUTO_BLOCK_MIN_FX_BASELINE_PX)  # validates the stereo fields
+        self.alignment_stereo(AUTO_BLOCK_MIN_FX_BASELINE_PX, 1.0)  # validates the stereo fields
         positive = {
             "default_baseline": self.default_baseline,
             "step_translation_stddev": self.step_translation_stddev,
@@ -359,21 +362,21 @@ class OdometerConfig:
     def depth_noise_px(self, fx_baseline_px: float) -> float:
         """Return the alignment's ``depth_noise_px`` for a rig of this ``fx * baseline``.
 
-        ``auto`` (-1): ``AUTO_DEPTH_NOISE_PX`` on a narrow pair, the one ``auto`` matching
-        gives semi-global matching (network px, m), and none on a wide one.
+        ``auto`` (-1): ``AUTO_DEPTH_NOISE_PX`` on a narrow pair
+        (:func:`~sganvo_ros.vo.stereo_depth.stereo_pair`, network px m), none on a wide one.
         """
         if self.refine_depth_noise_px >= 0:
             return self.refine_depth_noise_px
-        return AUTO_DEPTH_NOISE_PX if auto_matcher(fx_baseline_px) != "block" else 0.0
+        return AUTO_DEPTH_NOISE_PX if stereo_pair(fx_baseline_px) == "narrow" else 0.0
 
     def aligns_both_ways(self, fx_baseline_px: float) -> bool:
         """Whether ``alignment_directions`` aligns both ways on a rig of this ``fx * baseline``.
 
-        ``auto``: on a narrow pair, the one ``auto`` matching gives semi-global matching
-        (network px, m).
+        ``auto``: on a narrow pair (:func:`~sganvo_ros.vo.stereo_depth.stereo_pair`, network
+        px m).
         """
         if self.alignment_directions == "auto":
-            return auto_matcher(fx_baseline_px) != "block"
+            return stereo_pair(fx_baseline_px) == "narrow"
         return self.alignment_directions == "both"
 
     def stereo(self, fx_baseline_px: float) -> StereoDepthConfig:
@@ -387,28 +390,37 @@ class OdometerConfig:
             prior_noise=self.stereo_prior_noise,
         )
 
-    def alignment_stereo(self, fx_baseline_px: float) -> StereoDepthConfig:
-        """Return the settings of the matcher whose matches the alignment aligns under."""
-        stereo = self.stereo(fx_baseline_px)
-        if self.alignment_matcher == SAME_MATCHER:
-            return stereo
-        return replace(stereo, matcher=self.alignment_matcher)
+    def alignment_stereo(self, fx_baseline_px: float, enlargement: float) -> StereoDepthConfig:
+        """Return the settings of the matcher whose matches the alignment aligns under.
 
-    def stereo_noise(self, fx_baseline_px: float) -> StereoNoise:
+        ``enlargement``: the aligned view's width over the camera crop's. ``auto`` takes
+        block matching on the camera's own pixels, and the depth image's matcher on an
+        enlarged image, whose interpolated pixels block matching matches worse.
+        """
+        stereo = self.stereo(fx_baseline_px)
+        matcher = self.alignment_matcher
+        if matcher == AUTO_MATCHER:
+            matcher = "block" if enlargement <= 1.0 else SAME_MATCHER
+        if matcher == SAME_MATCHER:
+            return stereo
+        return replace(stereo, matcher=matcher)
+
+    def stereo_noise(self, fx_baseline_px: float, enlargement: float) -> StereoNoise:
         """Return the covariance's disparity noise for a rig of this ``fx * baseline``.
 
         The noise of the alignment's matches (``alignment_matcher``), which the motion's
-        error comes from.
+        error comes from, on this rig's pair.
         """
-        return self.matcher_noise(self.alignment_stereo(fx_baseline_px).matcher)
+        matcher = self.alignment_stereo(fx_baseline_px, enlargement).matcher
+        return self.matcher_noise(matcher, stereo_pair(fx_baseline_px))
 
-    def matcher_noise(self, matcher: str) -> StereoNoise:
-        """Return the covariance's disparity noise under ``matcher`` (block or semi-global).
+    def matcher_noise(self, matcher: str, pair: str) -> StereoNoise:
+        """Return the covariance's disparity noise of ``matcher`` on a ``wide``/``narrow`` pair.
 
-        Each field left at -1 takes the value calibrated for that matcher: the matchers'
-        errors differ in size and in kind.
+        Each field left at -1 takes the value calibrated for that matcher and pair: the
+        matchers' errors differ in size and in kind, and with the disparities' range.
         """
-        calibrated = CALIBRATED_STEREO_NOISE[matcher]
+        calibrated = CALIBRATED_STEREO_NOISE[matcher, pair]
         chosen = {
             field_name: getattr(self, name)
             for field_name, name in STEREO_NOISE_FIELDS.items()
@@ -525,6 +537,7 @@ class Odometer:
         self.reset_every = window if config.reset_every == -1 else config.reset_every
         self.refinement = config.refinement()
         self.stereo_fusion: StereoDepthFusion | None = None  # made for the first stereo frame
+        self.stereo_pair: str | None = None  # the rig's, stereo_depth.stereo_pair; with it
         # the alignment's own matcher (``alignment_matcher``), None: it takes stereo_fusion's
         self.alignment_fusion: StereoDepthFusion | None = None
 
@@ -636,7 +649,9 @@ class Odometer:
         )
         stereo = None
         if right_small is not None and self.config.stereo_depth:
-            fusion = self._prepare_stereo_fusion(float(k_net[0, 0]) * base, view.scale)
+            fusion = self._prepare_stereo_fusion(
+                float(k_net[0, 0]) * base, view.scale, view.left.shape[1] / fit.crop[2]
+            )
             job = (self._measure, fusion, self.alignment_fusion, view, left_small, k_net, base)
             if self.config.stereo_beside_network:
                 stereo = self._stereo_thread().submit(*job)
@@ -693,6 +708,7 @@ class Odometer:
             disparity, depth, measured, measured_px = out.disparities[0], out.depth, None, None
             view = network_pass.view
             fx_baseline = float(view.intrinsics[0, 0]) * base  # the aligned view's px m
+            enlargement = view.left.shape[1] / fit.crop[2]  # the view's width over the camera's
             if network_pass.stereo is not None:
                 measurement = network_pass.stereo.result()
                 measured_px = measurement.alignment_px
@@ -742,8 +758,8 @@ class Odometer:
                 residual,
                 key_cur,
                 fx_baseline,
-                view.left.shape[1] / fit.crop[2],
-                self.config.stereo_noise(float(k_net[0, 0]) * base),
+                enlargement,
+                self.config.stereo_noise(float(k_net[0, 0]) * base, enlargement),
             )
             covariance_source = "fixed" if covariance_terms is None else "alignment"
             if key_covariance is None:
@@ -814,18 +830,21 @@ class Odometer:
             f"frame at {stamp_ns} ns gave a non-finite motion or depth; holding the last pose"
         )
 
-    def _prepare_stereo_fusion(self, fx_baseline_px: float, scale: float) -> StereoDepthFusion:
-        """Build the matchers the config names for this rig and alignment width, once.
+    def _prepare_stereo_fusion(
+        self, fx_baseline_px: float, scale: float, enlargement: float
+    ) -> StereoDepthFusion:
+        """Build the matchers the config names for this rig and alignment view, once.
 
         The alignment's own (``alignment_matcher``) goes in ``alignment_fusion``, None when
         it is the depth image's.
         """
         config = self.config.stereo(fx_baseline_px)
+        self.stereo_pair = stereo_pair(fx_baseline_px)
         search_px = self.max_disparity_px * scale
         fusion = self.stereo_fusion
         if fusion is None or fusion.config != config or fusion.max_disparity_px != search_px:
             fusion = self.stereo_fusion = StereoDepthFusion(search_px, config)
-        aligned = self.config.alignment_stereo(fx_baseline_px)
+        aligned = self.config.alignment_stereo(fx_baseline_px, enlargement)
         alignment = self.alignment_fusion
         if aligned == config:
             self.alignment_fusion = None

@@ -51,17 +51,26 @@ _SGBM_SCALE = 16.0  # OpenCV returns fixed-point disparities with 4 fractional b
 MATCHERS = ("block", "semi-global")
 AUTO_MATCHER = "auto"
 MATCHER_CHOICES = (AUTO_MATCHER, *MATCHERS)  # what the odometer and vo_node accept
-# ``auto`` takes block matching when a point 1 m away has at least this disparity (px at the
-# network size, fx * baseline): KITTI's 0.54 m pair has 130, where block matching gave the
-# better motion; a ZED-like 0.12 m pair has 30, where semi-global matching gave a depth
-# image twice as good, and through one-ray renders the better motion too (through 3x3 rays
-# block matching's motion is the better one: docs/odometer_accuracy.md).
+# A pair is wide when a point 1 m away has at least this disparity (px at the network size,
+# fx * baseline), and ``auto`` then takes block matching: KITTI's 0.54 m pair has 130, where
+# block matching gave the better motion; a ZED-like 0.12 m pair has 30, a narrow one, where
+# semi-global matching gave a depth image twice as good (docs/odometer_accuracy.md).
 AUTO_BLOCK_MIN_FX_BASELINE_PX = 60.0
+PAIRS = ("wide", "narrow")
+
+
+def stereo_pair(fx_baseline_px: float) -> str:
+    """Return ``wide`` (KITTI's rig) or ``narrow`` (a robot camera's) for a rig's ``fx * b``.
+
+    The defaults that go by the rig go by this, and so does the covariance's calibration:
+    a matcher's errors differ where disparities are a few pixels.
+    """
+    return "wide" if fx_baseline_px >= AUTO_BLOCK_MIN_FX_BASELINE_PX else "narrow"
 
 
 def auto_matcher(fx_baseline_px: float) -> str:
     """Return the matcher ``auto`` takes for a rig: block for wide pairs, else semi-global."""
-    return "block" if fx_baseline_px >= AUTO_BLOCK_MIN_FX_BASELINE_PX else "semi-global"
+    return "block" if stereo_pair(fx_baseline_px) == "wide" else "semi-global"
 
 
 # Each matcher's block side when the config names none: 5 px keeps SGBM's smoothing local,
