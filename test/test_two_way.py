@@ -98,7 +98,10 @@ def _run(config: OdometerConfig, baseline: float):
 
 def test_both_ways_align_back_under_the_previous_depth_and_take_the_midpoint(monkeypatch):
     calls = _recording(monkeypatch)
-    config = OdometerConfig(alignment_directions="both", keyframe_max_flow_px=0.0)
+    # semi-global matches, dense on these small frames, so that every alignment is kept
+    config = OdometerConfig(
+        alignment_directions="both", alignment_matcher="same", keyframe_max_flow_px=0.0
+    )
     estimates = _run(config, NARROW)
     assert len(calls) == 2 * (len(FRAMES) - 1)
     forward, backward = calls[0::2], calls[1::2]
