@@ -80,3 +80,39 @@ def test_the_refinement_removes_the_matchers_bias_on_a_rendered_drive(rendered_f
     assert matcher_bias > 0.004  # the parabola's bias: a depth 0.4 % or more too near
     assert abs(refined_bias) < 0.5 * matcher_bias
     assert refined_error < matcher_error
+
+
+def _floor_pair() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return a pair whose disparity grows down the image, 0.25 px a row, as a floor's does.
+
+    The texture's contrast fades down the image, so each window's far rows (the top ones)
+    carry most of its gradient energy.
+    """
+    columns, rows = np.meshgrid(np.arange(WIDTH, dtype=float), np.arange(HEIGHT, dtype=float))
+    true = 4.0 + 0.25 * rows
+    contrast = np.exp(-rows / 12.0)
+    left = 128 + contrast * (_texture(columns, 0.0 * rows) - 128)
+    right = 128 + contrast * (_texture(columns + true, 0.0 * rows) - 128)
+    return left.astype(np.float32), right.astype(np.float32), true.astype(np.float32)
+
+
+def test_a_slope_in_the_window_follows_a_floor_that_a_flat_fit_blurs():
+    """``vertical_slope``: each pixel takes its own row's disparity of the window's fit.
+
+    A flat fit over 9 rows of a floor, whose disparity spans 2 px there, mixes the rows.
+    """
+    left, right, true = _floor_pair()
+    start = np.round(true).astype(np.float32)
+    flat = refine_disparity(left, right, start, iterations=1, window=9)
+    sloped = refine_disparity(left, right, start, iterations=1, window=9, vertical_slope=True)
+    inner = (slice(6, 30), slice(20, -10))  # away from the borders, where contrast is left
+    flat_error = np.abs(flat[inner] - true[inner])
+    sloped_error = np.abs(sloped[inner] - true[inner])
+    assert float(flat_error.mean()) > 0.1
+    assert float(sloped_error.mean()) < 0.05 * float(flat_error.mean())
+    # without a slope to find, it is the flat fit
+    level, level_right = _pair(6.3)
+    start = np.full((HEIGHT, WIDTH), 6.0, np.float32)
+    inner = refine_disparity(level, level_right, start, 3, 7, vertical_slope=True)[5:-5, 12:-5]
+    assert abs(float(np.median(inner)) - 6.3) < 0.01
+    assert float(np.abs(inner - 6.3).max()) < 0.05

@@ -174,6 +174,13 @@ class NodeSettings:
             live=True,
         ),
     )
+    stereo_subpixel_slope: bool = field(
+        default=False,
+        **_doc(
+            "let that sub-pixel fit's disparity change down its window, as on a floor",
+            live=True,
+        ),
+    )
     stereo_prior_noise: float = field(
         default=0.15,
         **_doc(
@@ -485,6 +492,7 @@ class NodeSettings:
             stereo_matcher=self.stereo_matcher,
             alignment_matcher=self.alignment_matcher,
             stereo_subpixel_iterations=self.stereo_subpixel_iterations,
+            stereo_subpixel_slope=self.stereo_subpixel_slope,
             stereo_prior_noise=self.stereo_prior_noise,
             ground_floor=self.ground_floor,
             ground_floor_texture=self.ground_floor_texture,

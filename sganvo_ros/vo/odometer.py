@@ -216,6 +216,10 @@ class OdometerConfig:
     ``stereo_subpixel_iterations``: Gauss-Newton steps that refine each matched disparity
     to a fraction of a pixel on the pair itself (0 = the matcher's own interpolation, whose
     bias made every step short; :mod:`sganvo_ros.vo.subpixel_disparity`).
+    ``stereo_subpixel_slope``: that fit lets the disparity change down its window, as on a
+    floor, where a flat fit leans towards the far rows (off by default; through KITTI's rig
+    it halved the drift of two 3x3-ray drives, through the robot rigs it was mixed:
+    ``docs/odometer_accuracy.md``).
     ``stereo_prior_noise``: the locally scaled network's disparity noise, a fraction of
     itself, against which each match is averaged in the depth returned (0 = the matches as
     measured; :func:`~sganvo_ros.vo.stereo_depth.fuse_with_network`). The alignment aligns
@@ -260,6 +264,7 @@ class OdometerConfig:
     stereo_matcher: str = AUTO_MATCHER
     alignment_matcher: str = AUTO_MATCHER
     stereo_subpixel_iterations: int = 1
+    stereo_subpixel_slope: bool = False
     stereo_prior_noise: float = 0.15
     ground_floor: bool = True
     ground_floor_texture: float = 2.0
@@ -284,6 +289,7 @@ class OdometerConfig:
             "try_last_motion",
             "refine_on_measured",
             "stereo_beside_network",
+            "stereo_subpixel_slope",
             "ground_floor",
             "ground_floor_alignment",
         ):
@@ -387,6 +393,7 @@ class OdometerConfig:
         return StereoDepthConfig(
             matcher=matcher,
             subpixel_iterations=self.stereo_subpixel_iterations,
+            subpixel_slope=self.stereo_subpixel_slope,
             prior_noise=self.stereo_prior_noise,
         )
 

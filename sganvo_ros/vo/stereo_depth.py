@@ -92,7 +92,8 @@ class StereoDepthConfig:
     far scene nearer (0.5 px made a D435's steps 2.4 % short, 0.25 px 1.7 %).
     ``subpixel_iterations``: Gauss-Newton steps of
     :func:`~sganvo_ros.vo.subpixel_disparity.refine_disparity` on each match (0 = the
-    matcher's own parabola), over ``subpixel_window`` (odd, px). ``match_noise_px`` and
+    matcher's own parabola), over ``subpixel_window`` (odd, px), with a disparity that
+    changes down the window when ``subpixel_slope`` (as on a floor). ``match_noise_px`` and
     ``prior_noise``: the standard deviations of a match (px) and of the locally scaled
     network (a fraction of its disparity) that :func:`fuse_with_network` weighs them by;
     ``prior_noise`` 0 keeps the matches as measured. The scaled network's error at the
@@ -106,6 +107,7 @@ class StereoDepthConfig:
     min_disparity_px: float = 0.25
     subpixel_iterations: int = 1
     subpixel_window: int = 9
+    subpixel_slope: bool = False
     match_noise_px: float = 0.5
     prior_noise: float = 0.15
 
@@ -121,6 +123,10 @@ class StereoDepthConfig:
         if not isinstance(self.uniqueness_ratio, int) or not 0 <= self.uniqueness_ratio <= 100:
             raise ValueError(
                 f"stereo uniqueness_ratio must be an integer 0..100, got {self.uniqueness_ratio!r}"
+            )
+        if not isinstance(self.subpixel_slope, bool):
+            raise ValueError(
+                f"stereo subpixel_slope must be true or false, got {self.subpixel_slope!r}"
             )
         if not isinstance(self.subpixel_iterations, int) or self.subpixel_iterations < 0:
             raise ValueError(
@@ -185,6 +191,7 @@ class StereoDepthFusion:
             disparity,
             config.subpixel_iterations,
             config.subpixel_window,
+            config.subpixel_slope,
         )  # 0 iterations return the matcher's disparities unchanged
         disparity[~(disparity >= config.min_disparity_px)] = np.nan
         return disparity

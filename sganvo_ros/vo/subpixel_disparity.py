@@ -14,6 +14,12 @@ with the right image's horizontal gradient: a Gauss-Newton step on the intensiti
 themselves, which has no such interpolation bias. Steps are capped at half a pixel, so
 the matcher's integer search keeps deciding which match it is; pixels the matcher left
 unmeasured stay unmeasured.
+
+With ``vertical_slope`` each window fits a disparity that changes linearly down the window,
+as on the ground or a floor, and each pixel takes the fit's value at its own row. A flat fit
+over such a window is pulled towards its rows of most gradient energy, the far rows, where
+the texture is finest: on the 3x3-ray drives that put block matches 0.3 to 1.4 % short at
+the median (``docs/odometer_accuracy.md``, "A disparity slope in the sub-pixel window").
 """
 
 from __future__ import annotations
@@ -38,11 +44,13 @@ def refine_disparity(
     disparity_px: np.ndarray,
     iterations: int,
     window: int,
+    vertical_slope: bool = False,
 ) -> np.ndarray:
     """Return ``disparity_px`` (NaN = unmeasured) refined by ``iterations`` Gauss-Newton steps.
 
     ``left``/``right``: the rectified pair the disparities were matched on (RGB or grey);
-    ``window``: odd side (px) of the box each pixel's fit sums over.
+    ``window``: odd side (px) of the box each pixel's fit sums over; ``vertical_slope``: fit
+    a disparity that changes down each window too.
     """
     if iterations <= 0:
         return disparity_px
@@ -67,5 +75,40 @@ def refine_disparity(
         step = np.divide(
             numerator, energy, out=np.zeros_like(numerator), where=energy > _MIN_GRADIENT_ENERGY
         )
+        if vertical_slope:
+            step = _sloped_step(slope, residual, weight, disparity, rows, box, step)
         disparity += np.clip(step, -MAX_STEP_PX, MAX_STEP_PX)
     return np.where(measured, disparity, np.nan).astype(np.float32)
+
+
+def _sloped_step(
+    gradient: np.ndarray,
+    residual: np.ndarray,
+    weight: np.ndarray,
+    disparity: np.ndarray,
+    rows: np.ndarray,
+    box: tuple[int, int],
+    flat_step: np.ndarray,
+) -> np.ndarray:
+    """Return the step to ``a`` of the least-squares ``d(q) = a + b (y_q - y_p)`` a window.
+
+    Each pixel ``q`` asks for ``d_q + r_q / g_q``, weighted by ``g_q^2``; the window sums of
+    ``y_q`` and ``y_q^2`` give those of ``y_q - y_p`` about each centre row ``y_p``. Where
+    the slope is not determined (too few rows with gradient), the flat step stands.
+    """
+
+    def window_sum(values: np.ndarray) -> np.ndarray:
+        return cv2.boxFilter(values, cv2.CV_64F, box, normalize=False)
+
+    g = gradient.astype(np.float64)
+    y = rows.astype(np.float64)
+    energy = g * g * weight
+    target = g * (residual + g * disparity) * weight  # g^2 times the disparity q asks for
+    e0, e1, e2 = window_sum(energy), window_sum(energy * y), window_sum(energy * y * y)
+    t0, t1 = window_sum(target), window_sum(target * y)
+    a11, a12, a22 = e0, e1 - y * e0, e2 - 2.0 * y * e1 + y * y * e0
+    b2 = t1 - y * t0
+    determinant = a11 * a22 - a12 * a12
+    solved = (a11 > _MIN_GRADIENT_ENERGY) & (determinant > 1e-6 * a11 * a22)
+    centre = (a22 * t0 - a12 * b2) / np.where(solved, determinant, 1.0)
+    return np.where(solved, centre - disparity, flat_step).astype(np.float32)
