@@ -34,6 +34,10 @@ class AlignmentView:
     intrinsics: torch.Tensor  # [3, 3] at this size
     scale: float
 
+    def enlargement(self, fit: InputFit) -> float:
+        """Return its width over the camera crop's it was made from: over 1, interpolated."""
+        return self.left.shape[1] / fit.crop[2]
+
     @property
     def extra_levels(self) -> int:
         """Pyramid levels to add so that the coarsest level keeps the network-size one's."""

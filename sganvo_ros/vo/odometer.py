@@ -657,7 +657,7 @@ class Odometer:
         stereo = None
         if right_small is not None and self.config.stereo_depth:
             fusion = self._prepare_stereo_fusion(
-                float(k_net[0, 0]) * base, view.scale, view.left.shape[1] / fit.crop[2]
+                float(k_net[0, 0]) * base, view.scale, view.enlargement(fit)
             )
             job = (self._measure, fusion, self.alignment_fusion, view, left_small, k_net, base)
             if self.config.stereo_beside_network:
@@ -715,7 +715,7 @@ class Odometer:
             disparity, depth, measured, measured_px = out.disparities[0], out.depth, None, None
             view = network_pass.view
             fx_baseline = float(view.intrinsics[0, 0]) * base  # the aligned view's px m
-            enlargement = view.left.shape[1] / fit.crop[2]  # the view's width over the camera's
+            enlargement = view.enlargement(fit)
             if network_pass.stereo is not None:
                 measurement = network_pass.stereo.result()
                 measured_px = measurement.alignment_px
