@@ -163,15 +163,21 @@ def compose(t_a_b: torch.Tensor, t_b_c: torch.Tensor) -> torch.Tensor:
 def scale_intrinsics(intrinsics: torch.Tensor, scale_x: float, scale_y: float) -> torch.Tensor:
     """Intrinsics after resizing the image by ``scale_x`` (width) and ``scale_y`` (height).
 
-    ``fx, skew, cx`` scale with the width and ``fy, cy`` with the height, the DESIGN
-    convention, so every resize in the project moves the intrinsics the same way.
+    ``fx`` and the skew scale with the width and ``fy`` with the height. The principal point
+    moves as a pixel centre does: every resize of the project (``cv2.resize``, area pooling,
+    ``F.interpolate`` without ``align_corners``) maps the centre ``u`` of a pixel to
+    ``(u + 0.5) s - 0.5``, so ``c`` becomes ``c s + (s - 1) / 2``. Scaling ``c`` by ``s``
+    alone puts the principal point ``(1 - s) / 2`` px off, which biased the odometer's steps
+    long on every pyramid level above full size (``docs/odometer_accuracy.md``).
     """
     scale = torch.tensor(
         [[scale_x, scale_x, scale_x], [1.0, scale_y, scale_y], [1.0, 1.0, 1.0]],
         dtype=intrinsics.dtype,
         device=intrinsics.device,
     )
-    return intrinsics * scale
+    shift = torch.zeros(3, 3, dtype=intrinsics.dtype, device=intrinsics.device)
+    shift[0, 2], shift[1, 2] = (scale_x - 1.0) / 2, (scale_y - 1.0) / 2
+    return intrinsics * scale + shift
 
 
 def pixel_grid(height: int, width: int, like: torch.Tensor) -> torch.Tensor:

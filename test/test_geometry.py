@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from sganvo_ros import geometry
 
@@ -111,9 +112,24 @@ def test_exp_gradient_finite_at_zero():
 def test_scale_intrinsics():
     k = _intrinsics()
     scaled = geometry.scale_intrinsics(k, 0.5, 0.25)
-    assert scaled[0, 0, 0] == 60.0 and scaled[0, 0, 2] == 63.5 / 2
-    assert scaled[0, 1, 1] == 27.5 and scaled[0, 1, 2] == 31.5 / 4
+    assert scaled[0, 0, 0] == 60.0 and scaled[0, 0, 2] == (63.5 + 0.5) / 2 - 0.5
+    assert scaled[0, 1, 1] == 27.5 and scaled[0, 1, 2] == (31.5 + 0.5) / 4 - 0.5
     assert scaled[0, 2, 2] == 1.0
+
+
+def test_scaled_intrinsics_project_where_area_pooling_moves_a_point():
+    """A pyramid level (2x2 area pooling) shows a point where its scaled K projects it."""
+    k = torch.tensor([[100.0, 0.0, 40.3], [0.0, 100.0, 23.7], [0.0, 0.0, 1.0]])
+    k = k.double()
+    point = torch.tensor([0.21, -0.07, 5.0], dtype=torch.float64)
+    v, u = torch.meshgrid(torch.arange(48.0), torch.arange(80.0), indexing="ij")
+    u0, v0, w0 = k @ point
+    spot = torch.exp(-((u - u0 / w0) ** 2 + (v - v0 / w0) ** 2) / (2 * 3.0**2))
+    pooled = F.avg_pool2d(F.avg_pool2d(spot[None, None].double(), 2), 2)[0, 0]
+    v4, u4 = torch.meshgrid(torch.arange(12.0), torch.arange(20.0), indexing="ij")
+    found = ((u4 * pooled).sum() / pooled.sum(), (v4 * pooled).sum() / pooled.sum())
+    u1, v1, w1 = geometry.scale_intrinsics(k, 0.25, 0.25) @ point
+    assert abs(found[0] - u1 / w1) < 0.01 and abs(found[1] - v1 / w1) < 0.01
 
 
 def test_backproject_then_project_is_identity():

@@ -27,20 +27,38 @@ def test_the_crop_is_the_centred_band_of_the_networks_aspect(size, crop):
     assert InputFit.choose(size, NETWORK, "stretch").crop == (0, 0, *size)
 
 
+def _blob(size: tuple[int, int], centre: tuple[float, float], sigma: float) -> np.ndarray:
+    """Draw a grey Gaussian spot ``[H, W, 3]`` uint8 at the sub-pixel ``centre`` (u, v)."""
+    v, u = np.mgrid[: size[1], : size[0]].astype(np.float64)
+    spot = np.exp(-((u - centre[0]) ** 2 + (v - centre[1]) ** 2) / (2 * sigma**2))
+    return np.repeat((255 * spot).round().astype(np.uint8)[..., None], 3, axis=2)
+
+
+def _centroid(image: np.ndarray) -> tuple[float, float]:
+    weight = image[..., 0].astype(np.float64)
+    v, u = np.mgrid[: image.shape[0], : image.shape[1]]
+    return float((u * weight).sum() / weight.sum()), float((v * weight).sum() / weight.sum())
+
+
 @pytest.mark.parametrize("mode", ["crop", "stretch"])
-def test_a_point_lands_where_its_pixel_was_resized_to(mode):
-    """The network-size K projects a 3-D point to the pixel the fit moved its image to."""
-    fit = InputFit.choose((640, 480), NETWORK, mode)
-    k_net = fit.intrinsics(ZED_K)
-    rng = np.random.default_rng(0)
-    points = np.stack([rng.uniform(-3, 3, 50), rng.uniform(-1, 1, 50), rng.uniform(4, 30, 50)])
-    camera = ZED_K @ points
-    network = k_net @ points
-    u, v = camera[:2] / camera[2]
-    x0, y0, width, height = fit.crop
-    scale_x, scale_y = NETWORK[0] / width, NETWORK[1] / height
-    np.testing.assert_allclose(network[0] / network[2], (u - x0) * scale_x, atol=1e-9)
-    np.testing.assert_allclose(network[1] / network[2], (v - y0) * scale_y, atol=1e-9)
+@pytest.mark.parametrize("size", [(640, 480), (1241, 376), (320, 240)])
+def test_a_point_lands_where_the_resized_image_shows_it(mode, size):
+    """The network-size K projects a 3-D point to where the fitted image has it.
+
+    Checked against the image the fit makes, not against a formula: a principal point scaled
+    as ``c s`` alone is ``(1 - s) / 2`` px off (0.18 px for a 640-px camera).
+    """
+    k = np.array([[0.6 * size[0], 0.0, (size[0] - 1) / 2 + 3.3],
+                  [0.0, 0.6 * size[0], (size[1] - 1) / 2 - 2.1], [0.0, 0.0, 1.0]])  # fmt: skip
+    fit = InputFit.choose(size, NETWORK, mode)
+    k_net = fit.intrinsics(k)
+    for point in ([0.4, 0.1, 10.0], [-0.9, -0.2, 6.0]):
+        u, v, w = k @ np.array(point)
+        image = _blob(size, (u / w, v / w), sigma=4.0 * size[0] / NETWORK[0])
+        expected_u, expected_v, expected_w = k_net @ np.array(point)
+        found = _centroid(fit.image(image))
+        expected = (expected_u / expected_w, expected_v / expected_w)
+        np.testing.assert_allclose(found, expected, atol=0.03)
 
 
 def test_the_image_is_cropped_then_resized():

@@ -163,8 +163,9 @@ def test_outputs_carry_the_left_stamp_and_match_the_offline_odometer(
     assert stamp_to_ns(depth.header.stamp) == stamp_to_ns(info.header.stamp) == stamps[-1]
     k = np.asarray(info.k).reshape(3, 3)
     # the default fit crops 144x48 (the network's 3:1) out of 160x48 from x = 8, then resizes
-    np.testing.assert_allclose(k[0], (INTRINSICS[0] - [0, 0, 8]) * 96 / 144)
-    np.testing.assert_allclose(k[1], INTRINSICS[1] * 32 / 48)
+    scale = 96 / 144  # the crop's band, resized; the principal point moves as a pixel centre
+    np.testing.assert_allclose(k[0], (INTRINSICS[0] - [0, 0, 8]) * scale + [0, 0, (scale - 1) / 2])
+    np.testing.assert_allclose(k[1], INTRINSICS[1] * 32 / 48 + [0, 0, (32 / 48 - 1) / 2])
 
     wait_until(lambda: recorder.latest_status().get("processed") == "5", WAIT, "status")
     status = recorder.latest_status()

@@ -67,6 +67,7 @@ def test_intrinsics_follow_the_fit_to_the_network_size():
     stretched = _run(Odometer(tiny_model(), OdometerConfig(input_fit="stretch")), FRAMES[:1])[0]
     sx, sy = TINY_CONFIG.width / width, TINY_CONFIG.height / height
     expected = INTRINSICS * np.array([[sx, sx, sx], [1, sy, sy], [1, 1, 1]])
+    expected[:2, 2] += (np.array([sx, sy]) - 1) / 2  # the principal point moves as a pixel centre
     np.testing.assert_allclose(stretched.intrinsics, expected, rtol=1e-6)
     assert stretched.input_crop == (0, 0, width, height)
     # the default crops the band of the network's aspect (96x32 = 3:1 of 160x48) first
@@ -75,8 +76,9 @@ def test_intrinsics_follow_the_fit_to_the_network_size():
     assert (crop_width, crop_height) == (144, 48) and (x0, y0) == (8, 0)
     scale = TINY_CONFIG.width / crop_width
     shifted = INTRINSICS - np.array([[0, 0, x0], [0, 0, y0], [0, 0, 0]])
-    np.testing.assert_allclose(estimate.intrinsics, shifted * [[scale] * 3, [1, scale, scale],
-                                                               [1, 1, 1]], rtol=1e-6)  # fmt: skip
+    expected = shifted * [[scale] * 3, [1, scale, scale], [1, 1, 1]]
+    expected[:2, 2] += (scale - 1) / 2
+    np.testing.assert_allclose(estimate.intrinsics, expected, rtol=1e-6)
     tensor = _network_input(Odometer(tiny_model()), FRAMES[0][0])
     assert tuple(tensor.shape) == (1, 3, TINY_CONFIG.height, TINY_CONFIG.width)
     assert 0.0 <= float(tensor.min()) and float(tensor.max()) <= 1.0

@@ -1,8 +1,9 @@
 """The stereo rigs that synthetic drives are filmed with: KITTI's, and robots' cameras.
 
 ``kitti`` is KITTI odometry sequence 00's rectified colour camera (1241x376, fx = fy =
-718.856) scaled to the requested size, the way every resize in the project scales intrinsics
-(``fx, cx`` by the width ratio, ``fy, cy`` by the height ratio), with KITTI's 0.54 m baseline,
+718.856) scaled to the requested size (``fx, cx`` by the width ratio, ``fy, cy`` by the
+height ratio: a camera defined at that size, which the renderer films exactly, not an image
+resized; every drive since the first was rendered so), with KITTI's 0.54 m baseline,
 the camera 1.65 m above the road and frames at 10 Hz. The other presets (``RIGS``) are stereo
 cameras robots carry, with square pixels and the principal point at the image centre, mounted
 lower than a car's; :func:`make_rig` resizes one and replaces its focal length, baseline or

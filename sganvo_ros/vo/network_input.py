@@ -10,10 +10,10 @@ cameras (a ZED's 80 degrees) then show the network nearly the horizontal field o
 does (81 degrees); what the crop loses is the top and bottom of the image, sky and the ground
 at the robot's feet. ``stretch`` is the plain resize of earlier versions.
 
-The intrinsics follow exactly: the crop moves the principal point, the resize scales
-``fx, cx`` by the width ratio and ``fy, cy`` by the height ratio (the project's convention,
-:func:`sganvo_ros.geometry.scale_intrinsics`), so the depth the odometer returns and its
-intrinsics describe the same rays as the camera's pixels inside the crop.
+The intrinsics follow exactly: the crop moves the principal point, the resize scales ``fx``
+by the width ratio and ``fy`` by the height ratio and moves the principal point as it moves
+a pixel centre (:func:`sganvo_ros.geometry.scale_intrinsics`), so the depth the odometer
+returns and its intrinsics describe the same rays as the camera's pixels inside the crop.
 """
 
 from __future__ import annotations
@@ -22,6 +22,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import torch
+
+from sganvo_ros.geometry import scale_intrinsics
 
 INPUT_FITS = ("crop", "stretch")
 
@@ -70,7 +73,7 @@ class InputFit:
         k[0, 2] -= self.crop[0]
         k[1, 2] -= self.crop[1]
         scale_x, scale_y = self.scale
-        return k * np.array([[scale_x, scale_x, scale_x], [1.0, scale_y, scale_y], [1, 1, 1]])
+        return scale_intrinsics(torch.from_numpy(k), scale_x, scale_y).numpy()
 
 
 
