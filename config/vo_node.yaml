@@ -88,9 +88,10 @@
     stereo_subpixel_iterations: 1  # [live, 0..10] Gauss-Newton steps that refine each stereo
                               # match below a pixel on the pair itself; 0 = the matcher's own
                               # interpolation, whose bias made every step about 0.6 % short
-    stereo_subpixel_slope: false  # [live] let that fit's disparity change down its window, as
-                              # on a floor: through KITTI's rig it halved the drift of two
-                              # drives, through robot rigs it was mixed (docs/odometer_accuracy.md)
+    stereo_subpixel_slope: auto  # [live] let that fit's disparity change down its window, as
+                              # on a floor: always, never, or auto (on a narrow pair, where it
+                              # took the robot rigs' ATE down on every comparison drive; through
+                              # KITTI's rig it was mixed: docs/odometer_accuracy.md)
     stereo_prior_noise: 0.15  # [live, 0..10] the depth image averages each stereo match with
                               # the network scaled by the matches nearby, by their inverse
                               # variances: a match's 0.5 px against this fraction of the scaled

@@ -96,7 +96,11 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
             0,
             lambda node: node.odometer.config.stereo_subpixel_iterations == 0,
         ),
-        ("stereo_subpixel_slope", True, lambda n: n.odometer.config.stereo_subpixel_slope),
+        (
+            "stereo_subpixel_slope",
+            "never",
+            lambda node: node.odometer.config.stereo_subpixel_slope == "never",
+        ),
         ("stereo_prior_noise", 0.0, lambda n: n.odometer.config.stereo_prior_noise == 0.0),
         ("ground_floor", False, lambda n: n.odometer.config.ground_floor is False),
         ("ground_floor_texture", 0.0, lambda n: n.odometer.config.ground_floor_texture == 0.0),

@@ -389,6 +389,17 @@ def test_the_covariance_takes_the_noise_of_the_alignments_matcher_on_the_rigs_pa
     assert chosen.stddev_px == CALIBRATED_STEREO_NOISE["block", "narrow"].stddev_px
 
 
+def test_the_disparity_slope_is_fitted_on_a_narrow_pair_by_default():
+    """``auto`` fits the slope where the floor fills the band (a robot camera), not on KITTI's."""
+    default = OdometerConfig()
+    assert default.stereo(30.0).subpixel_slope and not default.stereo(130.0).subpixel_slope
+    assert default.alignment_stereo(30.0, 1.0).subpixel_slope  # the block matches too
+    assert OdometerConfig(stereo_subpixel_slope="always").stereo(130.0).subpixel_slope
+    assert not OdometerConfig(stereo_subpixel_slope="never").stereo(30.0).subpixel_slope
+    with pytest.raises(ValueError, match="stereo_subpixel_slope must be one of"):
+        OdometerConfig(stereo_subpixel_slope=True)
+
+
 @pytest.mark.parametrize(
     ("change", "words"),
     [

@@ -30,6 +30,7 @@ from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import (
     ALIGNMENT_DIRECTIONS,
     ALIGNMENT_MATCHER_CHOICES,
+    SUBPIXEL_SLOPES,
     OdometerConfig,
 )
 from sganvo_ros.vo.stereo_depth import AUTO_MATCHER, MATCHER_CHOICES
@@ -174,10 +175,11 @@ class NodeSettings:
             live=True,
         ),
     )
-    stereo_subpixel_slope: bool = field(
-        default=False,
+    stereo_subpixel_slope: str = field(
+        default="auto",
         **_doc(
-            "let that sub-pixel fit's disparity change down its window, as on a floor",
+            "let that sub-pixel fit's disparity change down its window, as on a floor: "
+            "always, never, or auto (on a narrow pair)",
             live=True,
         ),
     )
@@ -425,6 +427,10 @@ class NodeSettings:
                 " or ".join(ALIGNMENT_DIRECTIONS),
             ),
             "input_fit": (self.input_fit in INPUT_FITS, " or ".join(INPUT_FITS)),
+            "stereo_subpixel_slope": (
+                self.stereo_subpixel_slope in SUBPIXEL_SLOPES,
+                " or ".join(SUBPIXEL_SLOPES),
+            ),
             "refine_finest_level": (
                 self.refine_finest_level < self.refine_levels,
                 "below refine_levels",

@@ -107,6 +107,8 @@ MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the f
 AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
 # alignment_directions: "auto" aligns both ways on a narrow pair, forward on a wide one
 ALIGNMENT_DIRECTIONS = ("auto", "forward", "both")
+# stereo_subpixel_slope: "auto" fits the slope on a narrow pair, where the floor fills the band
+SUBPIXEL_SLOPES = ("auto", "always", "never")
 # Gauss-Newton steps a level below full size of the alignment backwards: it starts at the
 # forward one's answer, and two reach the same motion as twenty for half the time
 # (docs/odometer_accuracy.md, "Aligning both ways")
@@ -217,9 +219,9 @@ class OdometerConfig:
     to a fraction of a pixel on the pair itself (0 = the matcher's own interpolation, whose
     bias made every step short; :mod:`sganvo_ros.vo.subpixel_disparity`).
     ``stereo_subpixel_slope``: that fit lets the disparity change down its window, as on a
-    floor, where a flat fit leans towards the far rows (off by default; through KITTI's rig
-    it halved the drift of two 3x3-ray drives, through the robot rigs it was mixed:
-    ``docs/odometer_accuracy.md``).
+    floor, where a flat fit leans towards the far rows: ``always``, ``never``, or ``auto``
+    (the default), on a narrow pair only. Through the robot rigs it took the ATE down on all
+    six comparison drives; through KITTI's rig it was mixed (``docs/odometer_accuracy.md``).
     ``stereo_prior_noise``: the locally scaled network's disparity noise, a fraction of
     itself, against which each match is averaged in the depth returned (0 = the matches as
     measured; :func:`~sganvo_ros.vo.stereo_depth.fuse_with_network`). The alignment aligns
@@ -264,7 +266,7 @@ class OdometerConfig:
     stereo_matcher: str = AUTO_MATCHER
     alignment_matcher: str = AUTO_MATCHER
     stereo_subpixel_iterations: int = 1
-    stereo_subpixel_slope: bool = False
+    stereo_subpixel_slope: str = "auto"
     stereo_prior_noise: float = 0.15
     ground_floor: bool = True
     ground_floor_texture: float = 2.0
@@ -289,7 +291,6 @@ class OdometerConfig:
             "try_last_motion",
             "refine_on_measured",
             "stereo_beside_network",
-            "stereo_subpixel_slope",
             "ground_floor",
             "ground_floor_alignment",
         ):
@@ -324,6 +325,11 @@ class OdometerConfig:
             raise ValueError(
                 f"alignment_directions must be one of {ALIGNMENT_DIRECTIONS}, got "
                 f"{self.alignment_directions!r}"
+            )
+        if self.stereo_subpixel_slope not in SUBPIXEL_SLOPES:
+            raise ValueError(
+                f"stereo_subpixel_slope must be one of {SUBPIXEL_SLOPES}, got "
+                f"{self.stereo_subpixel_slope!r}"
             )
         if self.alignment_matcher not in ALIGNMENT_MATCHER_CHOICES:
             raise ValueError(
@@ -390,10 +396,13 @@ class OdometerConfig:
         matcher = self.stereo_matcher
         if matcher == AUTO_MATCHER:
             matcher = auto_matcher(fx_baseline_px)
+        slope = self.stereo_subpixel_slope
+        if slope == "auto":
+            slope = "always" if stereo_pair(fx_baseline_px) == "narrow" else "never"
         return StereoDepthConfig(
             matcher=matcher,
             subpixel_iterations=self.stereo_subpixel_iterations,
-            subpixel_slope=self.stereo_subpixel_slope,
+            subpixel_slope=slope == "always",
             prior_noise=self.stereo_prior_noise,
         )
 
