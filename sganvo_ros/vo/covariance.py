@@ -63,7 +63,8 @@ _SEMI_GLOBAL_NOISE = StereoNoise(stddev_px=0.5, offset_px=0.0906, decorrelation=
 # matching on six drives through those rigs (one ray a pixel), which serves a wide pair too.
 CALIBRATED_STEREO_NOISE: dict[tuple[str, str], StereoNoise] = {
     ("block", "wide"): StereoNoise(stddev_px=1.35, offset_px=0.308, decorrelation=0.04),
-    ("block", "narrow"): StereoNoise(stddev_px=0.213, offset_px=0.0405, decorrelation=0.2),
+    # with the disparity slope (stereo_subpixel_slope: auto), refitted at kappa 0.512
+    ("block", "narrow"): StereoNoise(stddev_px=0.175, offset_px=0.0111, decorrelation=0.0),
     ("semi-global", "narrow"): _SEMI_GLOBAL_NOISE,
     ("semi-global", "wide"): _SEMI_GLOBAL_NOISE,
 }
