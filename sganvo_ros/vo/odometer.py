@@ -553,7 +553,7 @@ class Odometer:
         self.reset_every = window if config.reset_every == -1 else config.reset_every
         self.refinement = config.refinement()
         self.stereo_fusion: StereoDepthFusion | None = None  # made for the first stereo frame
-        self.stereo_pair: str | None = None  # the rig's, stereo_depth.stereo_pair; with it
+        self.stereo_pair: str | None = None  # the rig's stereo_depth.stereo_pair, set with it
         # the alignment's own matcher (``alignment_matcher``), None: it takes stereo_fusion's
         self.alignment_fusion: StereoDepthFusion | None = None
 
