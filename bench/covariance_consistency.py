@@ -150,6 +150,8 @@ class Frame:
     # the alignment's matcher and the rig's pair (stereo_pair), whose noise it takes; None:
     # no stereo
     noise_key: tuple[str, str] | None
+    gain: float = 1.0  # the covariance gain the terms carry (sganvo_ros.vo.covariance_gain)
+    disagreement: float | None = None  # the frame's two-way disagreement; None: aligned one way
 
 
 @dataclass
@@ -183,6 +185,8 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
                     estimate.step_covariance_terms,
                     fixed_step_covariance(odometer.config, estimate.stereo_residual),
                     noise_key,
+                    estimate.covariance_gain,
+                    estimate.two_way_disagreement,
                 )
             )
         if estimate.covariance_source != "lost":
@@ -216,11 +220,22 @@ class Factors:
         return f"kappa {self.scale:.3g}; " + "; ".join(one(m) for m in self.noise)
 
 
-def calibrated(frame: Frame, factors: Factors) -> np.ndarray:
-    """Return the covariance the odometer reports for this frame with these factors."""
+def calibrated(frame: Frame, factors: Factors, gain: bool = True) -> np.ndarray:
+    """Return the covariance the odometer reports for this frame with these factors.
+
+    ``gain``: with the frame's covariance gain, as the odometer reports it; False = without.
+    """
     if frame.terms is None:
         return frame.fixed
-    return calibrated_covariance(*frame.terms, factors.scale, factors.noise[frame.noise_key])
+    covariance = calibrated_covariance(*frame.terms, factors.scale, factors.noise[frame.noise_key])
+    return covariance if gain else covariance / frame.gain
+
+
+def gain_reference(passes: list[DrivePass]) -> float:
+    """Return the median two-way disagreement of the frames aligned both ways: the reference."""
+    values = [f.disagreement for p in passes for f in p.frames if f.disagreement is not None]
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.median(finite)) if finite else float("nan")
 
 
 def _chi2_miss(covariance: np.ndarray, errors: np.ndarray, part: slice) -> float:
@@ -446,6 +461,11 @@ def main() -> int:
         *args.calibrate, *args.calibrate_creep, *args.calibrate_rigs, *args.calibrate_narrow
     ]  # fmt: skip
     LOG.info("fitted on %s: %s", ", ".join(names), fitted.label())
+    reference = gain_reference(narrow)
+    LOG.info(
+        "covariance gain reference on %s: %.4g (shipped %.4g)",
+        ", ".join(args.calibrate_narrow), reference, shipped.covariance_gain_reference,
+    )  # fmt: skip
     tests = test_passes()
     odometer.reconfigure(network_config)
     networks = test_passes()
@@ -471,12 +491,16 @@ def main() -> int:
             lambda f: calibrated(f, correlated)
         ),
         f"default odometer: fitted ({fitted.label()})": lambda f: calibrated(f, fitted),
+        f"default odometer: shipped without the gain ({shipped_factors.label()})": (
+            lambda f: calibrated(f, shipped_factors, gain=False)
+        ),
         f"default odometer: shipped ({shipped_factors.label()})": (
             lambda f: calibrated(f, shipped_factors)
         ),
     }
     results: dict = {
         "fitted": {
+            "gain_reference": reference,
             "scale": fitted.scale,
             "noise": {" ".join(k): dataclasses.asdict(n) for k, n in fitted.noise.items()},
         },
@@ -518,7 +542,9 @@ def main() -> int:
         f"({args.calibration_frames} frames each); scored on {', '.join(args.test)} "
         f"({args.frames} frames each) and through other rigs on "
         f"{', '.join(args.rig_test) or 'none'} ({args.rig_frames} frames each); "
-        f"{machine}.\n\n{table}\n"
+        f"{machine}. The covariance gain's reference, the median two-way disagreement on "
+        f"{', '.join(args.calibrate_narrow) or 'none'}: {reference:.4g} (shipped: "
+        f"{shipped.covariance_gain_reference:.4g}).\n\n{table}\n"
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".md").write_text(text)

@@ -166,6 +166,13 @@
     covariance_disparity_stddev_px: -1.0  # [-1, 100]; -1 = the matcher's
     covariance_disparity_offset_px: -1.0  # [-1, 100]; -1 = the matcher's
     covariance_decorrelation: -1.0        # [-1, 10]; -1 = the matcher's
+    # The covariance gain [live]: through a narrow pair, where each step is aligned both ways,
+    # the running median of how far the two directions disagree (normalised by their
+    # covariances) over covariance_gain_reference, the median on the calibration drives,
+    # multiplies a refined step's covariance when it is above 1: a camera whose stereo
+    # matches err more than the calibration's is reported as such (0 = off).
+    covariance_gain_reference: 0.947      # [0, 1e6]
+    covariance_gain_window: 100           # [1, 100000] frames aligned both ways
     step_translation_stddev: 0.05   # [1e-6, 100] m per frame, fallback
     step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame, fallback
     stereo_residual_reference: 0.1  # [1e-6, 1]

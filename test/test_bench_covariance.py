@@ -8,7 +8,14 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-from covariance_consistency import Factors, Frame, calibrated, fit_factors  # noqa: E402
+from covariance_consistency import (  # noqa: E402
+    DrivePass,
+    Factors,
+    Frame,
+    calibrated,
+    fit_factors,
+    gain_reference,
+)
 
 from sganvo_ros.evaluate.consistency import motion_error, nees  # noqa: E402
 from sganvo_ros.vo.covariance import StereoNoise  # noqa: E402
@@ -132,3 +139,15 @@ def test_each_matcher_gets_its_own_noise_and_a_creeping_set_fixes_the_shared_kap
     assert 0.7 < _mean_nees(creep, fitted) < 1.4
     one_noise = Factors(fitted.scale, dict.fromkeys(truth.noise, fitted.noise["block"]))
     assert _mean_nees(rigs, one_noise) < 0.5  # block's noise makes the rigs far too cautious
+
+
+def test_the_gain_is_left_out_on_request_and_its_reference_is_the_median_disagreement():
+    truth = Factors(3.0, {"block": StereoNoise(1.5, 0.3, 0.1)})
+    frame = dataclasses.replace(_frame(truth), gain=2.5, disagreement=4.0)
+    without = calibrated(frame, truth, gain=False)
+    np.testing.assert_allclose(2.5 * without, calibrated(frame, truth))
+    passes = [DrivePass([frame, dataclasses.replace(frame, disagreement=None)])]
+    passes.append(DrivePass([dataclasses.replace(frame, disagreement=q) for q in (1.0, 2.0)]))
+    passes.append(DrivePass([dataclasses.replace(frame, disagreement=float("inf"))]))
+    assert gain_reference(passes) == 2.0  # of 4, 1 and 2: the one-way and the infinite left out
+    assert np.isnan(gain_reference([DrivePass([dataclasses.replace(frame, disagreement=None)])]))

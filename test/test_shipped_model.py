@@ -171,31 +171,47 @@ def _steps(odometer: Odometer, drive: KittiSequence) -> list[tuple[object, np.nd
     return steps
 
 
-def _step_consistency(drive: KittiSequence) -> dict:
+def _step_consistency(drive: KittiSequence, config: OdometerConfig | None = None) -> dict:
     """Score the default odometer's step covariance against its error over ``drive``."""
     consistency = CovarianceConsistency.empty()
-    for estimate, truth in _steps(Odometer.from_checkpoint(shipped_checkpoint()), drive):
+    odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=config)
+    gains = []
+    for estimate, truth in _steps(odometer, drive):
         if estimate.covariance_source == "alignment":
             consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
-    return consistency.to_dict()
+        gains.append(estimate.covariance_gain)
+    return consistency.to_dict() | {"last_gain": gains[-1]}
 
 
 def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None:
     """A ZED-like rig at speed, through the node's default odometer: NEES near 1.
 
     Block matching on a narrow pair gets its own calibrated noise, and a disparity offset
-    carries the step's length. With one noise fitted on KITTI's block matching (three
+    carries the step's length. With one noise fitted on KITTI's block matching (four
     versions ago) this drive scored a mean NEES of 0.31 and a rotation part of 0.10: a yaw
     ten times too uncertain for a filter. The noise is fitted through pixels that integrate
-    the light (3x3 rays a pixel, where the benchmark's held-out robot rigs score 1.17), and
-    this drive renders one ray a pixel, whose aliased edges make block matches err more: the
-    benchmark's one-ray robot rigs score 5.67, this drive 2.57 and 2.31 (1.57 and 1.92 with
-    the version before's noise, fitted without the disparity slope).
+    the light (3x3 rays a pixel), and this drive renders one ray a pixel, whose aliased
+    edges make block matches err more. The covariance gain learns that from the two
+    alignment directions' disagreement: this drive scores 1.91 with it and 2.57 without.
     """
     result = _step_consistency(zed_drive)
     assert result["frames"] >= 45, result["frames"]
-    assert 0.5 < result["full"]["mean_nees"] < 3.5, result
+    assert 0.5 < result["full"]["mean_nees"] < 2.5, result
     assert result["rotation"]["mean_nees"] > 0.3, result
+
+
+def test_the_covariance_gain_learns_that_a_one_ray_cameras_matches_err_more(zed_drive) -> None:
+    """The same drive without the gain: a covariance too sure, and a gain of 1 throughout.
+
+    The two directions disagree by a median of 1.55 on this drive (0.947 on the 3x3-ray
+    calibration drives), so the gain ends at 1.63 and the mean NEES falls from 2.57 to 1.91.
+    """
+    without = _step_consistency(zed_drive, OdometerConfig(covariance_gain_reference=0.0))
+    with_gain = _step_consistency(zed_drive)
+    assert without["last_gain"] == 1.0 and with_gain["last_gain"] > 1.3, with_gain
+    assert with_gain["full"]["mean_nees"] < 0.85 * without["full"]["mean_nees"], (
+        with_gain, without
+    )  # fmt: skip
 
 
 def test_a_creeping_cameras_step_carries_both_alignments_against_the_keyframe(

@@ -30,6 +30,7 @@ from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import (
     ALIGNMENT_DIRECTIONS,
     ALIGNMENT_MATCHER_CHOICES,
+    COVARIANCE_GAIN_REFERENCE,
     SUBPIXEL_SLOPES,
     OdometerConfig,
 )
@@ -323,6 +324,23 @@ class NodeSettings:
             live=True,
         ),
     )
+    covariance_gain_reference: float = field(
+        default=COVARIANCE_GAIN_REFERENCE,
+        **_doc(
+            "median two-way disagreement of the calibration drives: the step covariance grows "
+            "by the running median of this camera's over it, never shrinks; 0 = off",
+            (0.0, 1e6),
+            live=True,
+        ),
+    )
+    covariance_gain_window: int = field(
+        default=100,
+        **_doc(
+            "frames aligned both ways whose disagreements the gain's median spans",
+            (1, 100000),
+            live=True,
+        ),
+    )
     step_translation_stddev: float = field(
         default=0.05,
         **_doc(
@@ -516,6 +534,8 @@ class NodeSettings:
             covariance_disparity_stddev_px=self.covariance_disparity_stddev_px,
             covariance_disparity_offset_px=self.covariance_disparity_offset_px,
             covariance_decorrelation=self.covariance_decorrelation,
+            covariance_gain_reference=self.covariance_gain_reference,
+            covariance_gain_window=self.covariance_gain_window,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,

@@ -71,6 +71,7 @@ from sganvo_ros.vo.covariance import (
     compose_covariance,
     disparity_noise_gain,
 )
+from sganvo_ros.vo.covariance_gain import DisagreementHistory, disagreement
 from sganvo_ros.vo.ground_floor import GroundFloor
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
 from sganvo_ros.vo.motion_refinement import (
@@ -104,6 +105,9 @@ SAME_MATCHER = "same"  # the alignment aligns under the depth image's matches
 ALIGNMENT_MATCHER_CHOICES = (AUTO_MATCHER, SAME_MATCHER, *MATCHERS)
 LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to a filter
 MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
+# covariance_gain_reference: the median two-way disagreement of block matching's narrow-pair
+# calibration drives (bench/covariance_consistency.py)
+COVARIANCE_GAIN_REFERENCE = 0.947
 AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
 # alignment_directions: "auto" aligns both ways on a narrow pair, forward on a wide one
 ALIGNMENT_DIRECTIONS = ("auto", "forward", "both")
@@ -281,6 +285,9 @@ class OdometerConfig:
     covariance_disparity_stddev_px: float = AUTO  # px of the aligned view, an effective noise
     covariance_disparity_offset_px: float = AUTO  # px of the aligned view
     covariance_decorrelation: float = AUTO
+    # the median two-way disagreement on the calibration drives (sganvo_ros.vo.covariance_gain)
+    covariance_gain_reference: float = COVARIANCE_GAIN_REFERENCE
+    covariance_gain_window: int = 100  # frames aligned both ways that the gain's median spans
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
@@ -356,6 +363,16 @@ class OdometerConfig:
             value = getattr(self, name)
             if not (value == AUTO or (math.isfinite(value) and value >= 0)):
                 raise ValueError(f"{name} must be -1 (auto) or a number >= 0, got {value}")
+        reference = self.covariance_gain_reference
+        if not (math.isfinite(reference) and reference >= 0):
+            raise ValueError(
+                f"covariance_gain_reference must be 0 (off) or a number > 0, got {reference!r}"
+            )
+        if not isinstance(self.covariance_gain_window, int) or self.covariance_gain_window < 1:
+            raise ValueError(
+                f"covariance_gain_window must be a positive number of frames, got "
+                f"{self.covariance_gain_window!r}"
+            )
         for name in ("lost_stereo_residual", "lost_photometric_residual"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0 (inf = off), got {getattr(self, name)}")
@@ -472,8 +489,8 @@ class OdometryEstimate:
     covariance_source: str  # of step_covariance: first, alignment, fixed (fallback) or lost
     # An alignment's step_covariance as its three terms, the photometric one at
     # covariance_scale 1 and the depth's at a disparity noise and at a disparity offset of
-    # 1 px, with no decorrelation: a calibration refits every factor from one run. None
-    # otherwise.
+    # 1 px, with no decorrelation, each times covariance_gain: a calibration refits every
+    # factor from one run. None otherwise.
     step_covariance_terms: tuple[np.ndarray, np.ndarray, np.ndarray] | None
     pose_covariance: np.ndarray  # [6, 6] of t_odom_cam, odometry (first camera) axes
     hidden_reset: bool  # the reset policy zeroed the recurrent state before this frame
@@ -483,6 +500,10 @@ class OdometryEstimate:
     network_t_prev_cur: np.ndarray  # [4, 4]
     network_t_odom_cam: np.ndarray  # [4, 4]
     network_depth: np.ndarray  # [h, w] the network's own depth (``depth`` without fusion)
+    # What an alignment's covariance was multiplied by, from the two-way disagreements so far
+    # (sganvo_ros.vo.covariance_gain), and this frame's disagreement (None: not aligned both ways).
+    covariance_gain: float = 1.0
+    two_way_disagreement: float | None = None
 
     @property
     def tracking_lost(self) -> bool:
@@ -579,6 +600,7 @@ class Odometer:
         self._previous_view: torch.Tensor | None = None  # its image as the alignment saw it
         self._previous_depth: torch.Tensor | None = None  # and the depth it was aligned under
         self._keyframe: Keyframe | None = None  # what the next frame is aligned against
+        self._disagreements = DisagreementHistory()  # for the covariance's gain
         self._slow_motion = False  # the last frames moved under the keyframe's flow limit
         self._index = 0
         self.failed_frames = 0
@@ -761,13 +783,14 @@ class Odometer:
         self._network_pose = self._network_pose @ network_t_prev_cur
         depth_m = depth[0, 0].float().cpu().numpy()
         covariance_terms = key_terms = None
+        gain, frame_disagreement = 1.0, None
         if first:
             step_covariance, covariance_source = np.zeros((6, 6)), "first"
         elif lost_reason is not None:
             step_covariance, covariance_source = LOST_VARIANCE * np.eye(6), "lost"
         else:
             key_cur = None if t_key_cur is None else rigid_float64(t_key_cur)
-            step_covariance, key_covariance, covariance_terms, key_terms = self._step_covariance(
+            covariance = self._step_covariance(
                 t_prev_cur,
                 refinement,
                 backward,
@@ -777,6 +800,8 @@ class Odometer:
                 enlargement,
                 self.config.stereo_noise(float(k_net[0, 0]) * base, enlargement),
             )
+            step_covariance, key_covariance, covariance_terms, key_terms = covariance[:4]
+            gain, frame_disagreement = covariance[4:]
             covariance_source = "fixed" if covariance_terms is None else "alignment"
             if key_covariance is None:
                 self._pose_covariance = compose_covariance(
@@ -812,6 +837,8 @@ class Odometer:
             network_t_prev_cur=network_t_prev_cur,
             network_t_odom_cam=self._network_pose.copy(),
             network_depth=depth_m if depth is out.depth else out.depth[0, 0].float().cpu().numpy(),
+            covariance_gain=gain,
+            two_way_disagreement=frame_disagreement,
         )
         self._index += 1
         return estimate
@@ -1136,30 +1163,44 @@ class Odometer:
         fx_baseline: float,
         enlargement: float,
         noise: StereoNoise,
-    ) -> tuple[np.ndarray, np.ndarray | None, CovarianceTerms | None, CovarianceTerms | None]:
-        """Return the step's covariance, that of ``T_key_cur`` (or None), and both's terms.
+    ) -> tuple[
+        np.ndarray, np.ndarray | None, CovarianceTerms | None, CovarianceTerms | None, float,
+        float | None,
+    ]:  # fmt: skip
+        """Return the step's covariance, that of ``T_key_cur`` (or None), both's terms, the gain.
 
         The alignment's of a kept refinement (of ``T_key_cur`` when the keyframe carried
         the frame, the step's then carrying the previous frame's alignment against the
         keyframe too; ``fx_baseline`` of the aligned view in px m, ``enlargement`` its width
         over the camera crop's), with the alignment
-        ``backward`` when it ran (:func:`~sganvo_ros.vo.two_way.midpoint_terms`), else the
-        fixed fallback.
+        ``backward`` when it ran (:func:`~sganvo_ros.vo.two_way.midpoint_terms`), times the
+        gain of the two-way disagreements so far (:mod:`~sganvo_ros.vo.covariance_gain`), else
+        the fixed fallback. Last, the gain and this frame's disagreement (None: one way only).
         """
         cfg = self.config
         if refinement is None or not refinement.kept or refinement.normal_matrix is None:
-            return fixed_step_covariance(cfg, residual), None, None, None
+            return fixed_step_covariance(cfg, residual), None, None, None, 1.0, None
         aligned = t_prev_cur if t_key_cur is None else t_key_cur
         # the step's or T_key_cur's
         aligned_terms = alignment_terms(refinement, aligned, fx_baseline, enlargement)
+        frame_disagreement = None
         if backward is not None and backward.normal_matrix is not None:
             t_cur_prev = np.linalg.inv(aligned)
             backward_terms = alignment_terms(backward, t_cur_prev, fx_baseline, enlargement)
             inverted = tuple(inverse_step_covariance(c, t_cur_prev) for c in backward_terms)
+            frame_disagreement = disagreement(
+                rigid_float64(refinement.motion),
+                calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise),
+                np.linalg.inv(rigid_float64(backward.motion)),
+                calibrated_covariance(*inverted, cfg.covariance_scale, noise),
+            )
+            self._disagreements.record(frame_disagreement, cfg.covariance_gain_window)
             aligned_terms = midpoint_terms(aligned_terms, inverted)
+        gain = self._disagreements.gain(cfg.covariance_gain_reference)
+        aligned_terms = tuple(gain * term for term in aligned_terms)
         if t_key_cur is None:
             step = calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise)
-            return step, None, aligned_terms, None
+            return step, None, aligned_terms, None, gain, frame_disagreement
         t_key_prev = rigid_float64(self._keyframe.t_key_prev)
         previous_terms = self._keyframe.key_prev_terms or (None,) * len(aligned_terms)
         step_terms = tuple(
@@ -1171,6 +1212,8 @@ class Odometer:
             calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise),
             step_terms,
             aligned_terms,
+            gain,
+            frame_disagreement,
         )
 
     def _check_inputs(self, left, right, intrinsics, baseline) -> None:

@@ -1,0 +1,106 @@
+"""The covariance gain: the two-way disagreement, its running median, and the odometer's use."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from vo_testkit import INTRINSICS, PERIOD_NS, START_NS, texture_frames, tiny_model
+
+from sganvo_ros.geometry import pose_vec_to_mat
+from sganvo_ros.vo.covariance_gain import MIN_DISAGREEMENTS, DisagreementHistory, disagreement
+from sganvo_ros.vo.odometer import Odometer, OdometerConfig
+
+NARROW = 0.1  # m: fx * b 7 px m at the network size, so the default aligns both ways
+
+
+def _transform(x, y, z, rx, ry, rz) -> np.ndarray:
+    vector = torch.tensor([[x, y, z, rx, ry, rz]], dtype=torch.float64)
+    return pose_vec_to_mat(vector)[0].numpy()
+
+
+def test_the_disagreement_is_the_difference_normalised_by_both_covariances():
+    forward = _transform(0.1, 0.0, 1.0, 0.0, 0.02, 0.0)
+    assert disagreement(forward, np.eye(6), forward, np.eye(6)) == pytest.approx(0.0, abs=1e-20)
+    # 3 cm further and a turn of 2 mrad about y, each axis with variances 1e-4 and 1e-6 a side
+    backward = _transform(0.1, 0.0, 0.97, 0.0, 0.018, 0.0)
+    variances = np.array([1e-4] * 3 + [1e-6] * 3)
+    covariance = np.diag(variances)
+    expected = (0.03**2 / 2e-4 + 0.002**2 / 2e-6) / 6
+    assert disagreement(forward, covariance, backward, covariance) == pytest.approx(expected)
+    # symmetric in the two, and a covariance twice as large halves it
+    assert disagreement(backward, covariance, forward, covariance) == pytest.approx(expected)
+    doubled = disagreement(forward, 2 * covariance, backward, 2 * covariance)
+    assert doubled == pytest.approx(expected / 2)
+    assert disagreement(forward, np.zeros((6, 6)), backward, np.zeros((6, 6))) == math.inf
+
+
+def test_the_gain_is_the_running_median_over_the_reference_never_below_one():
+    history = DisagreementHistory()
+    for _ in range(MIN_DISAGREEMENTS - 1):
+        history.record(4.0, window=100)
+    assert history.gain(1.0) == 1.0  # too few yet
+    history.record(4.0, window=100)
+    assert history.gain(1.0) == pytest.approx(4.0)
+    assert history.gain(8.0) == 1.0  # a camera calmer than the calibration's keeps its factors
+    assert history.gain(0.0) == 1.0  # off
+    history.record(math.inf, window=100)  # a singular covariance is left out
+    history.record(math.nan, window=100)
+    assert len(history.values) == MIN_DISAGREEMENTS
+    for _ in range(MIN_DISAGREEMENTS):
+        history.record(1.0, window=MIN_DISAGREEMENTS)  # the window forgets the first ones
+    assert history.values == [1.0] * MIN_DISAGREEMENTS
+    assert history.gain(0.5) == pytest.approx(2.0)
+
+
+def _run(config: OdometerConfig, frames) -> list:
+    odometer = Odometer(tiny_model(), config)
+    return [
+        odometer.step(left, right, INTRINSICS, START_NS + i * PERIOD_NS, NARROW)
+        for i, (left, right) in enumerate(frames)
+    ]
+
+
+def test_the_odometer_multiplies_an_alignments_covariance_by_the_gain_and_not_the_motion():
+    frames = texture_frames(MIN_DISAGREEMENTS + 4)
+    # semi-global matches, dense on these small frames, so that every alignment is kept
+    base = OdometerConfig(
+        alignment_directions="both", alignment_matcher="same", keyframe_max_flow_px=0.0
+    )
+    off = _run(OdometerConfig(**{**base.to_dict(), "covariance_gain_reference": 0.0}), frames)
+    reference = 1e-6  # far below these frames' disagreements: the gain is large
+    on = _run(OdometerConfig(**{**base.to_dict(), "covariance_gain_reference": reference}), frames)
+    history = DisagreementHistory()
+    for plain, gained in zip(off[1:], on[1:], strict=True):
+        assert gained.covariance_source == plain.covariance_source == "alignment"
+        np.testing.assert_array_equal(gained.t_prev_cur, plain.t_prev_cur)
+        assert gained.two_way_disagreement == pytest.approx(plain.two_way_disagreement)
+        assert plain.covariance_gain == 1.0
+        history.record(gained.two_way_disagreement, base.covariance_gain_window)
+        assert gained.covariance_gain == pytest.approx(history.gain(reference))
+        np.testing.assert_allclose(
+            gained.step_covariance, gained.covariance_gain * plain.step_covariance, rtol=1e-9
+        )
+        for term, plain_term in zip(
+            gained.step_covariance_terms, plain.step_covariance_terms, strict=True
+        ):
+            np.testing.assert_allclose(term, gained.covariance_gain * plain_term, rtol=1e-9)
+    assert on[-1].covariance_gain > 10.0
+    assert on[MIN_DISAGREEMENTS - 1].covariance_gain == 1.0  # nine disagreements so far
+    # the pose covariance composes the gained steps
+    assert np.trace(on[-1].pose_covariance) > 10.0 * np.trace(off[-1].pose_covariance)
+
+
+def test_a_step_aligned_one_way_has_no_disagreement():
+    estimates = _run(OdometerConfig(alignment_directions="forward"), texture_frames(4))
+    assert all(e.two_way_disagreement is None and e.covariance_gain == 1.0 for e in estimates)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("covariance_gain_reference", -1.0), ("covariance_gain_reference", math.inf),
+     ("covariance_gain_window", 0), ("covariance_gain_window", 2.5)],
+)  # fmt: skip
+def test_the_gains_settings_are_checked(field, value):
+    with pytest.raises(ValueError, match=field):
+        OdometerConfig(**{field: value})
