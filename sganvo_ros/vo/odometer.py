@@ -154,10 +154,13 @@ class OdometerConfig:
     correlations between axes), all calibrated so that the normalised error is about 1
     (``bench/covariance_consistency.py``). The last three are -1 by default: the values
     calibrated for the alignment's matcher on the rig's pair
-    (:data:`~sganvo_ros.vo.covariance.CALIBRATED_STEREO_NOISE`, :meth:`stereo_noise`). A step
-    the refinement
-    did not run on or did not keep falls back to a diagonal one: standard deviations
-    ``step_translation_stddev`` (m) and ``step_rotation_stddev`` (rad), both multiplied by
+    (:data:`~sganvo_ros.vo.covariance.CALIBRATED_STEREO_NOISE`, :meth:`stereo_noise`). Through
+    a pair aligned both ways, that covariance is multiplied by the covariance gain
+    (:mod:`sganvo_ros.vo.covariance_gain`): the median of the last ``covariance_gain_window``
+    two-way disagreements over ``covariance_gain_reference``, their median on the
+    calibration drives, never below 1 (0 = off). A step the refinement did not run on or did
+    not keep falls back to a diagonal one: standard deviations ``step_translation_stddev`` (m)
+    and ``step_rotation_stddev`` (rad), both multiplied by
     ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given. A
     lost frame's step has ``LOST_VARIANCE`` on the diagonal, "unknown" to a filter. The pose
     covariance composes the steps' along the chain since the reset.
