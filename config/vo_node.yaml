@@ -130,6 +130,11 @@
                               # pixel weights assume: pixels whose depth noise moves their
                               # residual most pull less; -1 = auto (0.05 on a narrow pair such
                               # as a ZED, RealSense or OAK-D, off on a wide one); 0 = off
+    refine_occlusion_px: 0.0  # [live, 0..100] leave out of the alignment each point that lands
+                              # where the other image's stereo depth is nearer by more than
+                              # this disparity (px): the background a nearer object uncovers.
+                              # 0.5 cuts the drift through a ZED- or OAK-D-like pair; it adds
+                              # some through KITTI's and a D435-like one; 0 = off
     slow_blur_px: 1.0         # [live, 0..10] while the keyframe carries the frames (a robot
                               # that creeps), blur both images by this Gaussian sigma (px at
                               # 416 wide) before the alignment: across a fraction of a pixel of

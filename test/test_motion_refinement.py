@@ -420,3 +420,85 @@ def test_a_blurred_alignment_counts_its_residual_noise_once_per_blurred_area(pai
     torch.testing.assert_close(counted.normal_matrix, independent.normal_matrix)
     ratio = counted.residual_variance / independent.residual_variance
     assert ratio == pytest.approx(4.0 * math.pi)
+
+
+def test_a_point_behind_a_nearer_surface_of_the_other_image_is_left_out():
+    """The warp would put it on the nearer surface: with the test, it is not valid there."""
+    height, width, focal, fx_baseline = 16, 32, 20.0, 20.0 * 0.1  # a 10 cm baseline
+    k = torch.tensor([[focal, 0.0, 15.5], [0.0, focal, 7.5], [0.0, 0.0, 1.0]])
+    source = torch.rand(1, 3, height, width)
+    source_depth = torch.full((1, 1, height, width), math.inf)  # unknown: hides nothing
+    source_depth[..., :, :8] = 20.0  # the background, known
+    source_depth[..., :, 8:16] = 2.0  # a near object
+    # points at 20 m that land at columns 4 (the background), 12 (the object), 24 (unknown)
+    points = torch.tensor([[(c - 15.5) / focal * 20.0 for c in (4.0, 12.0, 24.0)],
+                           [0.0, 0.0, 0.0], [20.0, 20.0, 20.0]])  # fmt: skip
+    eye = torch.eye(4)
+    occluders = motion_refinement._occluder_pyramid(source_depth, 2, fx_baseline, 0.5)
+    valid = motion_refinement._project_points(source, points, eye, k, occluders[0]).valid
+    assert valid.tolist() == [True, False, True]
+    assert motion_refinement._project_points(source, points, eye, k).valid.all()  # off
+    # the object 2 m nearer than the points only (0.012 px of disparity) hides nothing
+    source_depth[..., :, 8:16] = 18.0
+    occluders = motion_refinement._occluder_pyramid(source_depth, 2, fx_baseline, 0.5)
+    assert motion_refinement._project_points(source, points, eye, k, occluders[0]).valid.all()
+    # a coarser level keeps the nearer depth of the pixels below it
+    assert float(occluders[1].nearest[0, 0, 0, 5]) == 18.0
+    assert occluders[1].fx_baseline == fx_baseline / 2
+    assert motion_refinement._occluder_pyramid(source_depth, 3, None, 0.5) == [None] * 3
+    assert motion_refinement._occluder_pyramid(None, 3, fx_baseline, 0.5) == [None] * 3
+    assert motion_refinement._occluder_pyramid(source_depth, 3, fx_baseline, 0.0) == [None] * 3
+
+
+@pytest.fixture(scope="module")
+def pairs_with_both_depths(tmp_path_factory):
+    """Consecutive frames, both frames' true depths, K and true motion (KITTI's rig)."""
+    root = tmp_path_factory.mktemp("occlusion_drive")
+    synthesize(root, "00", 8, (416, 128), seed=6)
+    seq = KittiSequence(root, "00")
+
+    def depth(i):
+        out = torch.from_numpy(seq.depth(i))[None, None].float()
+        out[out <= 0] = 1e3  # sky: beyond the refinement's depth limit
+        return out
+
+    out = []
+    for i in (3, 6):
+        a, b = seq.frame(i - 1), seq.frame(i)
+        out.append(
+            (
+                torch.from_numpy(a.left).permute(2, 0, 1)[None].float() / 255,
+                torch.from_numpy(b.left).permute(2, 0, 1)[None].float() / 255,
+                depth(i),
+                depth(i - 1),
+                torch.from_numpy(a.intrinsics).float(),
+                torch.from_numpy(np.linalg.inv(a.gt_pose) @ b.gt_pose).float(),
+            )
+        )
+    return out
+
+
+def test_the_occlusion_test_recovers_the_motion_and_needs_the_other_depth(pairs_with_both_depths):
+    config = RefinementConfig(occlusion_disparity_px=0.5)
+    fx_baseline = 0.54 * 241.0  # KITTI's rig at 416 px
+    generator = torch.Generator().manual_seed(1)
+    for previous, current, depth, previous_depth, k, truth in pairs_with_both_depths:
+        noise = torch.cat([torch.randn(3, generator=generator) * 0.15,
+                           torch.randn(3, generator=generator) * 0.02])  # fmt: skip
+        start = pose_vec_to_mat(noise) @ truth
+        tested = refine_motion(
+            previous, current, depth, start, k, config, fx_baseline=fx_baseline,
+            source_depth=previous_depth,
+        )  # fmt: skip
+        assert tested.kept
+        end_t, end_r = _error(tested.motion, truth)
+        assert end_t < 0.05 and end_r < 2e-3
+        untested = refine_motion(
+            previous, current, depth, start, k, RefinementConfig(), fx_baseline=fx_baseline
+        )
+        assert not torch.equal(tested.motion, untested.motion)  # some points were left out
+        # without the other image's depth no point is taken for hidden
+        blind = refine_motion(previous, current, depth, start, k, config, fx_baseline=fx_baseline)
+        assert torch.equal(blind.motion, untested.motion)
+    with pytest.raises(ValueError, match="occlusion_disparity_px"):
+        RefinementConfig(occlusion_disparity_px=-1.0)

@@ -81,7 +81,8 @@ def _recording(monkeypatch):
     def recording(previous, current, depth, start, k, config, guesses=(), still=None, **kw):
         result = refine(previous, current, depth, start, k, config, guesses, still, **kw)
         calls.append({"previous": previous, "current": current, "depth": depth, "start": start,
-                      "config": config, "result": result})  # fmt: skip
+                      "config": config, "result": result,
+                      "source_depth": kw.get("source_depth")})  # fmt: skip
         return result
 
     monkeypatch.setattr(odometer_module, "refine_motion", recording)
@@ -169,3 +170,20 @@ def test_the_directions_are_checked():
     with pytest.raises(ValueError, match="alignment_directions"):
         OdometerConfig(alignment_directions="sideways")
     assert OdometerConfig().aligns_both_ways(30.0) and not OdometerConfig().aligns_both_ways(130.0)
+
+
+def test_the_occlusion_test_gets_the_depth_of_the_image_each_alignment_warps_into(monkeypatch):
+    """Forwards the previous frame's alignment depth, backwards this frame's."""
+    calls = _recording(monkeypatch)
+    config = OdometerConfig(
+        alignment_directions="both", alignment_matcher="same", keyframe_max_flow_px=0.0,
+        refine_occlusion_px=0.5,
+    )  # fmt: skip
+    _run(config, NARROW)
+    forward, backward = calls[0::2], calls[1::2]
+    assert all(c["config"].occlusion_disparity_px == 0.5 for c in calls)
+    for i, (ahead, back) in enumerate(zip(forward, backward, strict=True)):
+        assert back["source_depth"] is ahead["depth"]  # the current frame's, into which it warps
+        if i > 0:
+            assert ahead["source_depth"] is forward[i - 1]["depth"]  # the previous frame's
+    assert forward[0]["source_depth"] is not None  # the first frame's depth, kept

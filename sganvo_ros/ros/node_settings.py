@@ -249,6 +249,15 @@ class NodeSettings:
             live=True,
         ),
     )
+    refine_occlusion_px: float = field(
+        default=0.0,
+        **_doc(
+            "leave out points hidden behind a surface nearer by this disparity (px) in the "
+            "image they are warped into; 0 = off",
+            (0.0, 100.0),
+            live=True,
+        ),
+    )
     slow_blur_px: float = field(
         default=1.0,
         **_doc(
@@ -528,6 +537,7 @@ class NodeSettings:
             align_width=self.align_width,
             keyframe_max_flow_px=self.keyframe_max_flow_px,
             refine_depth_noise_px=self.refine_depth_noise_px,
+            refine_occlusion_px=self.refine_occlusion_px,
             slow_blur_px=self.slow_blur_px,
             input_fit=self.input_fit,
             covariance_scale=self.covariance_scale,

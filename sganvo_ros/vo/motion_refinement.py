@@ -69,6 +69,12 @@ class RefinementConfig:
     # off): across a fraction of a pixel of flow the bilinear warp biases the alignment
     # towards no motion (pixel locking), and a blur smooths that bias away.
     blur_px: float = 0.0
+    # Leave out each point that lands, in the image it is warped into, where that image's own
+    # depth is nearer by more than this disparity (px of the level; 0 = off): the background
+    # that a nearer object uncovers as the camera moves, which the warp would otherwise put
+    # on the object, and whose error a longer step explains (docs/odometer_accuracy.md, "An
+    # occlusion test under the motion"). Needs the other image's depth (``source_depth``).
+    occlusion_disparity_px: float = 0.0
 
     def __post_init__(self) -> None:
         if self.iterations < 0 or self.levels < 1 or not 0 <= self.finest_level < self.levels:
@@ -84,6 +90,11 @@ class RefinementConfig:
         if not (math.isfinite(self.coarse_tolerance) and self.coarse_tolerance >= 1):
             raise ValueError(
                 f"refinement coarse_tolerance must be a factor >= 1, got {self.coarse_tolerance!r}"
+            )
+        if not (math.isfinite(self.occlusion_disparity_px) and self.occlusion_disparity_px >= 0):
+            raise ValueError(
+                "refinement occlusion_disparity_px must be 0 (off) or a disparity in px, got "
+                f"{self.occlusion_disparity_px!r}"
             )
         if not (math.isfinite(self.blur_px) and 0 <= self.blur_px <= MAX_BLUR_PX):
             raise ValueError(
@@ -200,13 +211,48 @@ class _Projection:
     inv_z: torch.Tensor
 
 
+@dataclass(frozen=True)
+class _Occluders:
+    """One level's nearest surface of the image warped into, and when a point is behind it."""
+
+    nearest: torch.Tensor  # [1, 1, H, W] metres: the nearest known depth of each 3x3 pixels
+    fx_baseline: float  # px m at this level
+    disparity_px: float  # a point this much farther (in disparity) than the surface is hidden
+
+
+def _occluder_pyramid(
+    depth: torch.Tensor | None, levels: int, fx_baseline: float | None, disparity_px: float
+) -> list[_Occluders | None]:
+    """Each level's :class:`_Occluders` of ``depth`` (``inf`` = unknown), or Nones when off.
+
+    A level keeps the nearest depth below it and then the nearest of each pixel's 3x3
+    neighbours, so that a point landing beside a matched edge of a nearer object counts as
+    behind it; unknown pixels hide nothing.
+    """
+    if depth is None or fx_baseline is None or disparity_px <= 0:
+        return [None] * levels
+    far = torch.where(torch.isfinite(depth), depth, torch.full_like(depth, math.inf))
+    out = []
+    for level in range(levels):
+        if level > 0:
+            far = -F.max_pool2d(-far, 2)
+        nearest = -F.max_pool2d(-far, 3, stride=1, padding=1)
+        out.append(_Occluders(nearest, fx_baseline * 0.5**level, disparity_px))
+    return out
+
+
 def _project_points(
-    source: torch.Tensor, points: torch.Tensor, t_prev_cur: torch.Tensor, intrinsics: torch.Tensor
+    source: torch.Tensor,
+    points: torch.Tensor,
+    t_prev_cur: torch.Tensor,
+    intrinsics: torch.Tensor,
+    occluders: _Occluders | None = None,
 ) -> _Projection:
     """Move ``points`` ``[3, N]`` by ``t_prev_cur`` and sample ``source`` ``[1, C, H, W]`` there.
 
     Bilinear, as :func:`~sganvo_ros.geometry.inverse_warp` samples: the cost and the
-    Gauss-Newton steps see the same warp.
+    Gauss-Newton steps see the same warp. With ``occluders``, a point hidden behind a nearer
+    surface of ``source``'s image is not valid.
     """
     _, channels, height, width = source.shape
     rotation = t_prev_cur[:3, :3].to(points.dtype)
@@ -224,6 +270,13 @@ def _project_points(
     valid = (u > -_BORDER_PX) & (u < width - 1 + _BORDER_PX)
     valid &= (v > -_BORDER_PX) & (v < height - 1 + _BORDER_PX)
     valid &= z > _MIN_DEPTH
+    if occluders is not None:
+        nearest = F.grid_sample(
+            occluders.nearest, grid.view(1, 1, -1, 2).to(occluders.nearest.dtype),
+            mode="nearest", padding_mode="border", align_corners=True,
+        ).view(-1)  # fmt: skip
+        nearer_px = occluders.fx_baseline * (1.0 / nearest - inv_z.to(nearest.dtype))
+        valid &= ~(nearer_px > occluders.disparity_px)
     return _Projection(sampled, valid, xn, yn, inv_z)
 
 
@@ -234,9 +287,10 @@ def _points_photometric(
     t_prev_cur: torch.Tensor,
     intrinsics: torch.Tensor,
     config: RefinementConfig,
+    occluders: _Occluders | None = None,
 ) -> tuple[float, float]:
     """:func:`_photometric` of pixels gathered by :func:`_level_points` (``previous`` grey)."""
-    projection = _project_points(previous, points, t_prev_cur, intrinsics)
+    projection = _project_points(previous, points, t_prev_cur, intrinsics, occluders)
     valid = projection.valid
     count = int(valid.sum())
     if count == 0:
@@ -318,6 +372,7 @@ def _gauss_newton_step(
     intrinsics: torch.Tensor,
     config: RefinementConfig,
     fx_baseline: float | None = None,
+    occluders: _Occluders | None = None,
 ) -> _Step | None:
     """One damped Gauss-Newton increment ``exp(delta)`` of ``t_prev_cur`` at one level.
 
@@ -327,7 +382,7 @@ def _gauss_newton_step(
     the image get a zero weight instead of being gathered out: the sums are the same, and
     the step is a few dozen whole-array operations, which is what its time is spent on.
     """
-    projection = _project_points(source, points, t_prev_cur, intrinsics)
+    projection = _project_points(source, points, t_prev_cur, intrinsics, occluders)
     valid = projection.valid
     count = int(valid.sum())
     if count < 60:
@@ -405,12 +460,13 @@ def _best_start(
     points: torch.Tensor,
     target: torch.Tensor,
     config: RefinementConfig,
+    occluders: _Occluders | None = None,
 ) -> torch.Tensor:
     """Return the cheapest guess at the coarsest level (its stack, intrinsics and pixels)."""
     if len(guesses) == 1:
         return guesses[0]
     costs = [
-        _points_photometric(source[:, :1], points, target, guess, intrinsics, config)[0]
+        _points_photometric(source[:, :1], points, target, guess, intrinsics, config, occluders)[0]
         for guess in guesses
     ]
     return guesses[min(range(len(guesses)), key=costs.__getitem__)]
@@ -426,6 +482,7 @@ def refine_motion(
     alternatives: Sequence[torch.Tensor] = (),
     still: torch.Tensor | None = None,
     fx_baseline: float | None = None,
+    source_depth: torch.Tensor | None = None,
 ) -> RefinementResult:
     """Refine ``t_prev_cur`` ``[4, 4]``: the motion to use, whether refined, and its costs.
 
@@ -438,7 +495,10 @@ def refine_motion(
     ``[4, 4]`` that means "no motion" for ``try_still`` (the identity, unless ``previous`` is
     an older image than the last frame's: then the last frame's pose in it).
     ``fx_baseline``: the stereo rig's ``f_x b`` at this size (px m), which
-    ``config.depth_noise_px`` needs; without it the pixels weigh by the image alone.
+    ``config.depth_noise_px`` and ``config.occlusion_disparity_px`` need; without it the
+    pixels weigh by the image alone. ``source_depth``: ``[1, 1, H, W]`` metres of
+    ``previous`` (``inf`` = unknown), for ``config.occlusion_disparity_px``; None: no point is
+    taken for hidden.
     ``previous``/``current``: ``[1, 3, H, W]`` in [0, 1]; ``depth``: ``[1, 1, H, W]`` metres
     of the current frame, ``inf`` at pixels to leave out of the alignment; ``intrinsics``:
     ``[3, 3]`` at that size.
@@ -450,9 +510,14 @@ def refine_motion(
         current_grey = gaussian_blur(current_grey, config.blur_px)
     # The full-size pixels with a depth, gathered once: the costs' and level 0's.
     full_size = _level_points(depth, current_grey, intrinsics, config)
+    occluders = _occluder_pyramid(
+        source_depth, config.levels, fx_baseline, config.occlusion_disparity_px
+    )
 
     def cost(motion: torch.Tensor) -> tuple[float, float]:
-        return _points_photometric(previous_grey, *full_size, motion, intrinsics, config)
+        return _points_photometric(
+            previous_grey, *full_size, motion, intrinsics, config, occluders[0]
+        )
 
     start_cost, start_residual = cost(t_prev_cur)
     if config.iterations == 0:
@@ -475,16 +540,18 @@ def refine_motion(
 
     coarsest = config.levels - 1
     estimate = _best_start(
-        [t_prev_cur, *alternatives], sources[coarsest], *level_pixels(coarsest), config
-    ).double()  # float64, so composing increments keeps R orthonormal
+        [t_prev_cur, *alternatives], sources[coarsest], *level_pixels(coarsest), config,
+        occluders[coarsest],
+    ).double()  # fmt: skip  # float64, so composing increments keeps R orthonormal
     last_steps: dict[int, _Step] = {}  # each level's last step
     for level in reversed(range(config.finest_level, config.levels)):
         k_level, points, target = level_pixels(level)
         converged = config.converged * config.coarse_tolerance**level
         for _ in range(_level_iterations(level, config)):
             step = _gauss_newton_step(
-                sources[level], target, points, estimate, k_level, config, fx_baseline
-            )
+                sources[level], target, points, estimate, k_level, config, fx_baseline,
+                occluders[level],
+            )  # fmt: skip
             if step is None:
                 break
             last_steps[level] = step

@@ -198,7 +198,13 @@ class OdometerConfig:
     residual most pull less (:class:`~sganvo_ros.vo.motion_refinement.RefinementConfig`;
     0 = off; -1 = auto, the default: ``AUTO_DEPTH_NOISE_PX`` on a narrow pair, where it
     helps, and off on a wide one such as KITTI's, where it costs a little;
-    ``docs/odometer_accuracy.md``). ``slow_blur_px``: while the camera moves slowly (the
+    ``docs/odometer_accuracy.md``). ``refine_occlusion_px``: leave out of the alignment each
+    point that lands, in the image it is warped into, where that image's stereo depth is
+    nearer by more than this disparity (px of each level; 0 = off, the default): the
+    background a nearer object uncovers as the camera advances. Through the ZED- and
+    OAK-D-like rigs 0.5 cuts the drift by a third to two thirds; through KITTI's rig and the
+    D435-like one it adds drift, so it is off (``docs/odometer_accuracy.md``, "An occlusion
+    test under the motion"). ``slow_blur_px``: while the camera moves slowly (the
     keyframe carries the frames), both images are blurred by this Gaussian sigma (px at the
     network's width) before the alignment: across a fraction of a pixel of flow a frame, the
     bilinear warp biases each step short (0 = never).
@@ -268,6 +274,7 @@ class OdometerConfig:
     align_width: int = 0
     keyframe_max_flow_px: float = 2.0
     refine_depth_noise_px: float = -1.0
+    refine_occlusion_px: float = 0.0
     slow_blur_px: float = 1.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
@@ -389,6 +396,7 @@ class OdometerConfig:
             finest_level=self.refine_finest_level,
             full_size_iterations=self.refine_full_size_iterations,
             coarse_tolerance=self.refine_coarse_tolerance,
+            occlusion_disparity_px=self.refine_occlusion_px,
         )
 
     def depth_noise_px(self, fx_baseline_px: float) -> float:
@@ -1054,6 +1062,8 @@ class Odometer:
         keyframe = self._keyframe
         if keyframe is not None and keyframe.image.shape == view.image.shape:
             t_key_prev = keyframe.t_key_prev
+            # the previous frame's depth while it is the keyframe; an older one's is not kept
+            key_depth = self._previous_depth if keyframe.image is self._previous_view else None
             guesses = [t_key_prev @ m.double() for m in [start, *others]]
             result = refine_motion(
                 keyframe.image,
@@ -1065,11 +1075,12 @@ class Odometer:
                 guesses[1:],
                 still=t_key_prev,
                 fx_baseline=fx_baseline,
+                source_depth=key_depth,
             )
             tracked = result.kept and self._lost_reason(stereo, result) is None
             if keyframe.frames == 0:  # the keyframe is the previous frame
                 backward, motion = self._align_backwards(
-                    view, config, result, stereo, fx_baseline
+                    view, depth, config, result, stereo, fx_baseline
                 )
                 return result, backward, motion, motion if tracked else None
             if tracked:
@@ -1083,13 +1094,15 @@ class Odometer:
             config,
             others,
             fx_baseline=fx_baseline,
+            source_depth=self._previous_depth,
         )
-        backward, motion = self._align_backwards(view, config, result, stereo, fx_baseline)
+        backward, motion = self._align_backwards(view, depth, config, result, stereo, fx_baseline)
         return result, backward, motion, None
 
     def _align_backwards(
         self,
         view: AlignmentView,
+        depth: torch.Tensor,
         config: RefinementConfig,
         forward: RefinementResult,
         stereo: float | None,
@@ -1100,7 +1113,8 @@ class Odometer:
         The motion is the midpoint of both directions (:mod:`sganvo_ros.vo.two_way`) when
         the alignment backwards ran, was kept and is not lost, else ``forward``'s. It starts
         from the inverse of ``forward``'s motion, under the previous frame's depth, with
-        ``BACKWARD_ITERATIONS`` steps a level below full size.
+        ``BACKWARD_ITERATIONS`` steps a level below full size; ``depth``, this frame's, hides
+        the previous frame's points behind its nearer surfaces (``refine_occlusion_px``).
         """
         fx_baseline_net = fx_baseline / view.scale
         if (
@@ -1120,6 +1134,7 @@ class Odometer:
             view.intrinsics,
             replace(config, iterations=iterations),
             fx_baseline=fx_baseline,
+            source_depth=depth,
         )
         if not backward.kept or self._lost_reason(stereo, backward) is not None:
             return None, forward.motion
