@@ -218,12 +218,14 @@ def test_the_alignment_options_reach_the_odometer(inputs, tmp_path, monkeypatch)
     options += ["--refine-full-size-iterations", "5"]
     options += ["--keyframe-max-flow-px", "0", "--slow-blur-px", "2.5"]
     options += ["--alignment-directions", "forward", "--no-ground-floor"]
+    options += ["--refine-occlusion-px", "0.5"]
     assert main(args + options + ["--out", str(tmp_path / "out")]) == 0
     assert seen[0].ground_floor is False
     assert seen[0].align_width == 144 and seen[0].refine_finest_level == 1
     assert seen[0].refine_full_size_iterations == 5
     assert seen[0].keyframe_max_flow_px == 0.0 and seen[0].slow_blur_px == 2.5
     assert seen[0].alignment_directions == "forward"
+    assert seen[0].refine_occlusion_px == 0.5
 
 
 def test_the_spelt_out_alignment_directions_are_the_odometers():

@@ -210,6 +210,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "odometer's, -1 = auto: 0.05 on a narrow stereo pair, off on a wide one; 0 = off)",
     )
     parser.add_argument(
+        "--refine-occlusion-px",
+        type=non_negative_float,
+        help="leave out of the alignment the points hidden behind a surface nearer by this "
+        "disparity (px) in the image they are warped into (default: the odometer's, 0 = off)",
+    )
+    parser.add_argument(
         "--alignment-directions",
         # odometer.ALIGNMENT_DIRECTIONS; spelt out so the light subcommands never load torch
         choices=("auto", "forward", "both"),
@@ -286,6 +292,7 @@ def run(args: argparse.Namespace) -> int:
         "refine_full_size_iterations": args.refine_full_size_iterations,
         "keyframe_max_flow_px": args.keyframe_max_flow_px,
         "refine_depth_noise_px": args.refine_depth_noise_px,
+        "refine_occlusion_px": args.refine_occlusion_px,
         "slow_blur_px": args.slow_blur_px,
         "alignment_directions": args.alignment_directions,
     }
