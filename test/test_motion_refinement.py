@@ -15,27 +15,35 @@ from sganvo_ros.vo.covariance import alignment_covariance
 from sganvo_ros.vo.motion_refinement import RefinementConfig, photometric_error, refine_motion
 
 
+def _rendered_pairs(root, frames: int, seed: int, positions) -> list[tuple]:
+    """Frame pairs of a rendered drive: previous, current, both true depths, K, true motion."""
+    synthesize(root, "00", frames, (416, 128), seed=seed)
+    seq = KittiSequence(root, "00")
+
+    def image(frame):
+        return torch.from_numpy(frame.left).permute(2, 0, 1)[None].float() / 255
+
+    def depth(i):
+        out = torch.from_numpy(seq.depth(i))[None, None].float()
+        out[out <= 0] = 1e3  # sky: beyond the refinement's depth limit
+        return out
+
+    out = []
+    for i in positions:
+        a, b = seq.frame(i - 1), seq.frame(i)
+        motion = torch.from_numpy(np.linalg.inv(a.gt_pose) @ b.gt_pose).float()
+        out.append(
+            (image(a), image(b), depth(i), depth(i - 1), torch.from_numpy(a.intrinsics).float(),
+             motion)
+        )  # fmt: skip
+    return out
+
+
 @pytest.fixture(scope="module")
 def pairs(tmp_path_factory):
     """Consecutive frames as tensors, the current frame's true depth, K and true motion."""
-    root = tmp_path_factory.mktemp("drive")
-    synthesize(root, "00", 12, (416, 128), seed=5)
-    seq = KittiSequence(root, "00")
-    out = []
-    for i in (3, 7, 10):
-        a, b = seq.frame(i - 1), seq.frame(i)
-        depth = torch.from_numpy(seq.depth(i))[None, None].float()
-        depth[depth <= 0] = 1e3  # sky: beyond the refinement's depth limit
-        out.append(
-            (
-                torch.from_numpy(a.left).permute(2, 0, 1)[None].float() / 255,
-                torch.from_numpy(b.left).permute(2, 0, 1)[None].float() / 255,
-                depth,
-                torch.from_numpy(a.intrinsics).float(),
-                torch.from_numpy(np.linalg.inv(a.gt_pose) @ b.gt_pose).float(),
-            )
-        )
-    return out
+    rendered = _rendered_pairs(tmp_path_factory.mktemp("drive"), 12, 5, (3, 7, 10))
+    return [(a, b, depth, k, truth) for a, b, depth, _, k, truth in rendered]
 
 
 def _error(estimate, truth):
@@ -453,29 +461,7 @@ def test_a_point_behind_a_nearer_surface_of_the_other_image_is_left_out():
 @pytest.fixture(scope="module")
 def pairs_with_both_depths(tmp_path_factory):
     """Consecutive frames, both frames' true depths, K and true motion (KITTI's rig)."""
-    root = tmp_path_factory.mktemp("occlusion_drive")
-    synthesize(root, "00", 8, (416, 128), seed=6)
-    seq = KittiSequence(root, "00")
-
-    def depth(i):
-        out = torch.from_numpy(seq.depth(i))[None, None].float()
-        out[out <= 0] = 1e3  # sky: beyond the refinement's depth limit
-        return out
-
-    out = []
-    for i in (3, 6):
-        a, b = seq.frame(i - 1), seq.frame(i)
-        out.append(
-            (
-                torch.from_numpy(a.left).permute(2, 0, 1)[None].float() / 255,
-                torch.from_numpy(b.left).permute(2, 0, 1)[None].float() / 255,
-                depth(i),
-                depth(i - 1),
-                torch.from_numpy(a.intrinsics).float(),
-                torch.from_numpy(np.linalg.inv(a.gt_pose) @ b.gt_pose).float(),
-            )
-        )
-    return out
+    return _rendered_pairs(tmp_path_factory.mktemp("occlusion_drive"), 8, 6, (3, 6))
 
 
 def test_the_occlusion_test_recovers_the_motion_and_needs_the_other_depth(pairs_with_both_depths):
