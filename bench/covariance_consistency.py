@@ -40,7 +40,11 @@ covariance (:mod:`sganvo_ros.evaluate.consistency`):
    fallback, with the photometric term alone (``sigma^2 H^-1``), with the previous version's
    factors (one ``sigma_d`` of 1.7 px for every matcher, no offset), with the factors fitted
    in step 1 without the offset's term, with the shipped factors but no decorrelation, with
-   the factors fitted in step 1, and with the factors ``OdometerConfig`` ships.
+   the factors fitted in step 1, and with the factors ``OdometerConfig`` ships: as the
+   odometer reports it, with the covariance gain and each frame's own two-way gap
+   (:mod:`sganvo_ros.vo.covariance_gain`), and without the one or the other. The fits
+   leave the gap out: it is added to a calibrated covariance, and the medians they fit to
+   barely see the few frames that take it in.
 
 Every row scores the same frames: a frame without an alignment covariance (the refinement
 was not kept) carries the fixed fallback in every row of the odometer, as the odometer does.
@@ -152,6 +156,7 @@ class Frame:
     noise_key: tuple[str, str] | None
     gain: float = 1.0  # the covariance gain the terms carry (sganvo_ros.vo.covariance_gain)
     disagreement: float | None = None  # the frame's two-way disagreement; None: aligned one way
+    gap: np.ndarray | None = None  # the frame's own gap, outside the terms; None: none taken in
 
 
 @dataclass
@@ -187,6 +192,7 @@ def run_drive(odometer: Odometer, sequence: KittiSequence, frames: int) -> Drive
                     noise_key,
                     estimate.covariance_gain,
                     estimate.two_way_disagreement,
+                    estimate.gap_covariance,
                 )
             )
         if estimate.covariance_source != "lost":
@@ -220,15 +226,22 @@ class Factors:
         return f"kappa {self.scale:.3g}; " + "; ".join(one(m) for m in self.noise)
 
 
-def calibrated(frame: Frame, factors: Factors, gain: bool = True) -> np.ndarray:
+def calibrated(
+    frame: Frame, factors: Factors, gain: bool = True, gap: bool = True
+) -> np.ndarray:
     """Return the covariance the odometer reports for this frame with these factors.
 
     ``gain``: with the frame's covariance gain, as the odometer reports it; False = without.
+    ``gap``: with the frame's own two-way gap, when it took one in; False = without.
     """
     if frame.terms is None:
         return frame.fixed
     covariance = calibrated_covariance(*frame.terms, factors.scale, factors.noise[frame.noise_key])
-    return covariance if gain else covariance / frame.gain
+    if not gain:
+        covariance = covariance / frame.gain
+    if gap and frame.gap is not None:
+        covariance = covariance + frame.gap
+    return covariance
 
 
 def gain_reference(passes: list[DrivePass]) -> float:
@@ -493,6 +506,9 @@ def main() -> int:
         f"default odometer: fitted ({fitted.label()})": lambda f: calibrated(f, fitted),
         f"default odometer: shipped without the gain ({shipped_factors.label()})": (
             lambda f: calibrated(f, shipped_factors, gain=False)
+        ),
+        f"default odometer: shipped without the gap ({shipped_factors.label()})": (
+            lambda f: calibrated(f, shipped_factors, gap=False)
         ),
         f"default odometer: shipped ({shipped_factors.label()})": (
             lambda f: calibrated(f, shipped_factors)

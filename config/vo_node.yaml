@@ -178,6 +178,10 @@
     # matches err more than the calibration's is reported as such (0 = off).
     covariance_gain_reference: 0.947      # [0, 1e6]
     covariance_gain_window: 100           # [1, 100000] frames aligned both ways
+    # The gap [live]: a frame whose two directions disagree beyond this (the 99 % point of
+    # chi-square, in the same units) takes a quarter of their gap's outer product into its
+    # covariance: the half gap the midpoint carries (0 = off).
+    covariance_gap_threshold: 2.802       # [0, 1e6]
     step_translation_stddev: 0.05   # [1e-6, 100] m per frame, fallback
     step_rotation_stddev: 0.005     # [1e-6, 10] rad per frame, fallback
     stereo_residual_reference: 0.1  # [1e-6, 1]

@@ -151,3 +151,13 @@ def test_the_gain_is_left_out_on_request_and_its_reference_is_the_median_disagre
     passes.append(DrivePass([dataclasses.replace(frame, disagreement=float("inf"))]))
     assert gain_reference(passes) == 2.0  # of 4, 1 and 2: the one-way and the infinite left out
     assert np.isnan(gain_reference([DrivePass([dataclasses.replace(frame, disagreement=None)])]))
+
+
+def test_the_gap_is_added_outside_the_gain_and_left_out_on_request():
+    truth = Factors(3.0, {"block": StereoNoise(1.5, 0.3, 0.1)})
+    gap = np.outer(np.arange(1.0, 7.0), np.arange(1.0, 7.0)) * 1e-4
+    frame = dataclasses.replace(_frame(truth), gain=2.5, gap=gap)
+    plain = calibrated(dataclasses.replace(frame, gap=None), truth)
+    np.testing.assert_allclose(calibrated(frame, truth), plain + gap)
+    np.testing.assert_allclose(calibrated(frame, truth, gap=False), plain)
+    np.testing.assert_allclose(calibrated(frame, truth, gain=False), plain / 2.5 + gap)

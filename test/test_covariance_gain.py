@@ -1,4 +1,4 @@
-"""The covariance gain: the two-way disagreement, its running median, and the odometer's use."""
+"""The covariance gain and gap: the two-way disagreement, its median, and the odometer's use."""
 
 import math
 
@@ -8,7 +8,14 @@ import torch
 from vo_testkit import INTRINSICS, PERIOD_NS, START_NS, texture_frames, tiny_model
 
 from sganvo_ros.geometry import pose_vec_to_mat
-from sganvo_ros.vo.covariance_gain import MIN_DISAGREEMENTS, DisagreementHistory, disagreement
+from sganvo_ros.vo.covariance_gain import (
+    GAP_THRESHOLD,
+    MIN_DISAGREEMENTS,
+    DisagreementHistory,
+    disagreement,
+    gap_covariance,
+    two_way_gap,
+)
 from sganvo_ros.vo.odometer import Odometer, OdometerConfig
 
 NARROW = 0.1  # m: fx * b 7 px m at the network size, so the default aligns both ways
@@ -33,6 +40,27 @@ def test_the_disagreement_is_the_difference_normalised_by_both_covariances():
     doubled = disagreement(forward, 2 * covariance, backward, 2 * covariance)
     assert doubled == pytest.approx(expected / 2)
     assert disagreement(forward, np.zeros((6, 6)), backward, np.zeros((6, 6))) == math.inf
+
+
+def test_the_gap_is_the_difference_in_the_covariance_convention():
+    forward = _transform(0.1, 0.0, 1.0, 0.0, 0.02, 0.0)
+    backward = _transform(0.1, 0.01, 0.97, 0.0, 0.018, 0.0)
+    gap = two_way_gap(forward, backward)
+    np.testing.assert_allclose(gap[:3], [0.0, -0.01, 0.03], atol=1e-12)
+    np.testing.assert_allclose(gap[3:], [0.0, 0.002, 0.0], atol=1e-9)
+    np.testing.assert_allclose(two_way_gap(backward, forward), -gap, atol=1e-12)
+
+
+def test_a_frame_takes_in_its_gap_only_beyond_the_threshold():
+    gap = np.array([0.0, -0.01, 0.03, 0.0, 0.002, 0.0])
+    expected = np.outer(gap, gap) / 4.0  # the midpoint carries half of the gap
+    np.testing.assert_allclose(gap_covariance(gap, GAP_THRESHOLD + 0.1, GAP_THRESHOLD), expected)
+    np.testing.assert_allclose(gap_covariance(gap, math.inf, GAP_THRESHOLD), expected)
+    assert gap_covariance(gap, GAP_THRESHOLD, GAP_THRESHOLD) is None  # within the bound
+    assert gap_covariance(gap, math.nan, GAP_THRESHOLD) is None
+    assert gap_covariance(gap, 1e6, 0.0) is None  # off
+    # chi-square's 99 % point of 6 degrees of freedom, over 6
+    assert GAP_THRESHOLD == pytest.approx(16.812 / 6, abs=1e-3)
 
 
 def test_the_gain_is_the_running_median_over_the_reference_never_below_one():
@@ -65,7 +93,10 @@ def test_the_odometer_multiplies_an_alignments_covariance_by_the_gain_and_not_th
     frames = texture_frames(MIN_DISAGREEMENTS + 4)
     # semi-global matches, dense on these small frames, so that every alignment is kept
     base = OdometerConfig(
-        alignment_directions="both", alignment_matcher="same", keyframe_max_flow_px=0.0
+        alignment_directions="both",
+        alignment_matcher="same",
+        keyframe_max_flow_px=0.0,
+        covariance_gap_threshold=0.0,  # the gain alone
     )
     off = _run(OdometerConfig(**{**base.to_dict(), "covariance_gain_reference": 0.0}), frames)
     reference = 1e-6  # far below these frames' disagreements: the gain is large
@@ -91,15 +122,53 @@ def test_the_odometer_multiplies_an_alignments_covariance_by_the_gain_and_not_th
     assert np.trace(on[-1].pose_covariance) > 10.0 * np.trace(off[-1].pose_covariance)
 
 
+def test_a_frame_whose_directions_disagree_adds_its_gap_to_its_covariance_not_its_terms():
+    frames = texture_frames(MIN_DISAGREEMENTS)
+    base = OdometerConfig(
+        alignment_directions="both",
+        alignment_matcher="same",
+        keyframe_max_flow_px=0.0,
+        covariance_gain_reference=0.0,  # the gap alone
+    )
+    off = _run(OdometerConfig(**{**base.to_dict(), "covariance_gap_threshold": 0.0}), frames)
+    disagreements = sorted(e.two_way_disagreement for e in off if e.two_way_disagreement)
+    assert len(disagreements) >= 5
+    threshold = disagreements[len(disagreements) // 2]  # half the frames pass it
+    on = _run(OdometerConfig(**{**base.to_dict(), "covariance_gap_threshold": threshold}), frames)
+    passed = 0
+    for plain, gapped in zip(off[1:], on[1:], strict=True):
+        assert plain.gap_covariance is None
+        np.testing.assert_array_equal(gapped.t_prev_cur, plain.t_prev_cur)
+        for term, plain_term in zip(
+            gapped.step_covariance_terms, plain.step_covariance_terms, strict=True
+        ):
+            np.testing.assert_array_equal(term, plain_term)
+        assert gapped.two_way_disagreement == plain.two_way_disagreement
+        if gapped.two_way_disagreement is None or gapped.two_way_disagreement <= threshold:
+            assert gapped.gap_covariance is None
+            np.testing.assert_array_equal(gapped.step_covariance, plain.step_covariance)
+            continue
+        passed += 1
+        gap = gapped.gap_covariance
+        assert np.linalg.matrix_rank(gap, tol=1e-12 * np.trace(gap)) == 1
+        assert np.trace(gap) > 0.0
+        np.testing.assert_allclose(
+            gapped.step_covariance, plain.step_covariance + gap, rtol=1e-9, atol=1e-15
+        )
+    assert passed >= 2
+
+
 def test_a_step_aligned_one_way_has_no_disagreement():
     estimates = _run(OdometerConfig(alignment_directions="forward"), texture_frames(4))
     assert all(e.two_way_disagreement is None and e.covariance_gain == 1.0 for e in estimates)
+    assert all(e.gap_covariance is None for e in estimates)
 
 
 @pytest.mark.parametrize(
     ("field", "value"),
     [("covariance_gain_reference", -1.0), ("covariance_gain_reference", math.inf),
-     ("covariance_gain_window", 0), ("covariance_gain_window", 2.5)],
+     ("covariance_gain_window", 0), ("covariance_gain_window", 2.5),
+     ("covariance_gap_threshold", -1.0), ("covariance_gap_threshold", math.nan)],
 )  # fmt: skip
 def test_the_gains_settings_are_checked(field, value):
     with pytest.raises(ValueError, match=field):

@@ -118,6 +118,11 @@ def test_publish_depth_set_off_at_run_time_stops_the_depth_output(node_rig):
             lambda n: n.odometer.config.covariance_gain_reference == 0.0,
         ),
         ("covariance_gain_window", 7, lambda n: n.odometer.config.covariance_gain_window == 7),
+        (
+            "covariance_gap_threshold",
+            0.0,
+            lambda n: n.odometer.config.covariance_gap_threshold == 0.0,
+        ),
         ("slow_blur_px", 2.0, lambda n: n.odometer.config.slow_blur_px == 2.0),
         ("step_rotation_stddev", 0.01, lambda n: n.odometer.config.step_rotation_stddev == 0.01),
         (
@@ -171,6 +176,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "covariance_decorrelation",
         "covariance_gain_reference",
         "covariance_gain_window",
+        "covariance_gap_threshold",
         "step_translation_stddev",
         "step_rotation_stddev",
         "stereo_residual_reference",

@@ -175,12 +175,13 @@ def _step_consistency(drive: KittiSequence, config: OdometerConfig | None = None
     """Score the default odometer's step covariance against its error over ``drive``."""
     consistency = CovarianceConsistency.empty()
     odometer = Odometer.from_checkpoint(shipped_checkpoint(), config=config)
-    gains = []
+    gains, gaps = [], 0
     for estimate, truth in _steps(odometer, drive):
         if estimate.covariance_source == "alignment":
             consistency.add(estimate.t_prev_cur, truth, estimate.step_covariance)
+            gaps += estimate.gap_covariance is not None
         gains.append(estimate.covariance_gain)
-    return consistency.to_dict() | {"last_gain": gains[-1]}
+    return consistency.to_dict() | {"last_gain": gains[-1], "gaps": gaps}
 
 
 def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None:
@@ -192,7 +193,9 @@ def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None
     ten times too uncertain for a filter. The noise is fitted through pixels that integrate
     the light (3x3 rays a pixel), and this drive renders one ray a pixel, whose aliased
     edges make block matches err more. The covariance gain learns that from the two
-    alignment directions' disagreement: this drive scores 1.91 with it and 2.57 without.
+    alignment directions' disagreement, and the frames whose directions disagree beyond
+    chi-square's 99 % point take in their gap: this drive scores 1.59 with both, 1.91 with
+    the gain alone, 2.07 with the gap alone and 2.57 with neither.
     """
     result = _step_consistency(zed_drive)
     assert result["frames"] >= 45, result["frames"]
@@ -204,13 +207,28 @@ def test_the_covariance_gain_learns_that_a_one_ray_cameras_matches_err_more(zed_
     """The same drive without the gain: a covariance too sure, and a gain of 1 throughout.
 
     The two directions disagree by a median of 1.55 on this drive (0.947 on the 3x3-ray
-    calibration drives), so the gain ends at 1.63 and the mean NEES falls from 2.57 to 1.91.
+    calibration drives), so the gain ends at 1.63 and the mean NEES falls from 2.07 to 1.59.
     """
     without = _step_consistency(zed_drive, OdometerConfig(covariance_gain_reference=0.0))
     with_gain = _step_consistency(zed_drive)
     assert without["last_gain"] == 1.0 and with_gain["last_gain"] > 1.3, with_gain
     assert with_gain["full"]["mean_nees"] < 0.85 * without["full"]["mean_nees"], (
         with_gain, without
+    )  # fmt: skip
+
+
+def test_the_frames_whose_directions_disagree_take_in_their_gap(zed_drive) -> None:
+    """The same drive without the gap: its heavy tail of frames too sure.
+
+    14 of its 49 steps disagree beyond the 99 % point, and their gaps take the mean NEES from
+    1.91 to 1.59. Without the gap's dependence on each frame's own two directions this
+    would not fall.
+    """
+    without = _step_consistency(zed_drive, OdometerConfig(covariance_gap_threshold=0.0))
+    with_gap = _step_consistency(zed_drive)
+    assert without["gaps"] == 0 and 5 <= with_gap["gaps"] <= 30, with_gap
+    assert with_gap["full"]["mean_nees"] < 0.9 * without["full"]["mean_nees"], (
+        with_gap, without
     )  # fmt: skip
 
 

@@ -26,6 +26,7 @@ from sganvo_ros.ros.conversion import (
     FOCAL_LENGTH_RANGE_PX,
     FORWARD_OPTICAL_ROTATION,
 )
+from sganvo_ros.vo.covariance_gain import GAP_THRESHOLD
 from sganvo_ros.vo.network_input import INPUT_FITS
 from sganvo_ros.vo.odometer import (
     ALIGNMENT_DIRECTIONS,
@@ -350,6 +351,15 @@ class NodeSettings:
             live=True,
         ),
     )
+    covariance_gap_threshold: float = field(
+        default=GAP_THRESHOLD,
+        **_doc(
+            "two-way disagreement of one frame beyond which its covariance takes in a quarter "
+            "of its two directions' gap's outer product; 0 = off",
+            (0.0, 1e6),
+            live=True,
+        ),
+    )
     step_translation_stddev: float = field(
         default=0.05,
         **_doc(
@@ -546,6 +556,7 @@ class NodeSettings:
             covariance_decorrelation=self.covariance_decorrelation,
             covariance_gain_reference=self.covariance_gain_reference,
             covariance_gain_window=self.covariance_gain_window,
+            covariance_gap_threshold=self.covariance_gap_threshold,
             step_translation_stddev=self.step_translation_stddev,
             step_rotation_stddev=self.step_rotation_stddev,
             stereo_residual_reference=self.stereo_residual_reference,

@@ -12,10 +12,15 @@ over its median on the calibration drives (``OdometerConfig.covariance_gain_refe
 fitted by ``bench/covariance_consistency.py``), is how many times too sure the covariance
 is; the gain multiplies it by that ratio, and never by less than 1.
 
-One frame's ``q`` says little about that frame's own error: for two independent Gaussian
-errors, their difference and their mean are uncorrelated. So only its level over many
-frames is used. An error both directions share, such as a bias of the alignment itself,
-does not show in it.
+One frame's ``q`` says little about that frame's own error while both directions are
+right: for two independent Gaussian errors, their difference and their mean are
+uncorrelated. So the gain uses only its level over many frames. A frame whose ``q`` passes
+what the covariances allow (``GAP_THRESHOLD``, chi-square's 99 % point) is another matter:
+one direction at least erred far beyond its covariance, and the midpoint the odometer
+reports carries half of the gap between them. Such a frame's covariance gains that half in
+the gap's own direction, ``d d^T / 4`` (:func:`gap_covariance`): the errors' heavy tail,
+which a median over many frames cannot see. An error both directions share, such as a
+bias of the alignment itself, shows in neither.
 """
 
 from __future__ import annotations
@@ -28,6 +33,21 @@ import numpy as np
 from sganvo_ros.geometry import rotation_log
 
 MIN_DISAGREEMENTS = 10  # frames both ways before the gain moves from 1
+# q above which a frame's covariance takes in its gap: chi-square's 99 % point of 6 degrees
+# of freedom, over 6
+GAP_THRESHOLD = 2.802
+
+
+def two_way_gap(forward: np.ndarray, backward: np.ndarray) -> np.ndarray:
+    """Return the 6-vector ``d`` from ``backward`` to ``forward``, two ``[4, 4]`` of one motion.
+
+    It follows the covariance convention: translation minus translation, and the rotation
+    ``log(R_f R_b^T)``.
+    """
+    forward = np.asarray(forward, dtype=np.float64)
+    backward = np.asarray(backward, dtype=np.float64)
+    rotation = rotation_log(forward[:3, :3] @ backward[:3, :3].T)
+    return np.concatenate([forward[:3, 3] - backward[:3, 3], rotation])
 
 
 def disagreement(
@@ -39,19 +59,27 @@ def disagreement(
     """Return ``q``: the two estimates' ``[4, 4]`` difference, normalised by their covariances.
 
     ``backward`` is the alignment backwards already inverted into the same motion; both
-    covariances ``[6, 6]`` are in its parent's axes. The difference follows the covariance
-    convention: translation minus translation, and the rotation ``log(R_f R_b^T)``. Inf
-    where the summed covariance is singular.
+    covariances ``[6, 6]`` are in its parent's axes; the difference is :func:`two_way_gap`.
+    Inf where the summed covariance is singular.
     """
-    forward = np.asarray(forward, dtype=np.float64)
-    backward = np.asarray(backward, dtype=np.float64)
-    rotation = rotation_log(forward[:3, :3] @ backward[:3, :3].T)
-    difference = np.concatenate([forward[:3, 3] - backward[:3, 3], rotation])
+    difference = two_way_gap(forward, backward)
     try:
         solved = np.linalg.solve(forward_covariance + backward_covariance, difference)
     except np.linalg.LinAlgError:
         return math.inf
     return float(difference @ solved) / 6.0
+
+
+def gap_covariance(gap: np.ndarray, q: float, threshold: float) -> np.ndarray | None:
+    """Return ``d d^T / 4`` for a frame whose disagreement ``q`` passes ``threshold``, else None.
+
+    ``gap``: :func:`two_way_gap`, in the covariance's axes; ``threshold`` 0 turns it off.
+    An infinite ``q`` (singular covariances) takes the gap in too.
+    """
+    if threshold <= 0 or not q > threshold:
+        return None
+    gap = np.asarray(gap, dtype=np.float64)
+    return np.outer(gap, gap) / 4.0
 
 
 @dataclass

@@ -71,7 +71,13 @@ from sganvo_ros.vo.covariance import (
     compose_covariance,
     disparity_noise_gain,
 )
-from sganvo_ros.vo.covariance_gain import DisagreementHistory, disagreement
+from sganvo_ros.vo.covariance_gain import (
+    GAP_THRESHOLD,
+    DisagreementHistory,
+    disagreement,
+    gap_covariance,
+    two_way_gap,
+)
 from sganvo_ros.vo.ground_floor import GroundFloor
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
 from sganvo_ros.vo.motion_refinement import (
@@ -158,9 +164,11 @@ class OdometerConfig:
     a pair aligned both ways, that covariance is multiplied by the covariance gain
     (:mod:`sganvo_ros.vo.covariance_gain`): the median of the last ``covariance_gain_window``
     two-way disagreements over ``covariance_gain_reference``, their median on the
-    calibration drives, never below 1 (0 = off). A step the refinement did not run on or did
-    not keep falls back to a diagonal one: standard deviations ``step_translation_stddev`` (m)
-    and ``step_rotation_stddev`` (rad), both multiplied by
+    calibration drives, never below 1 (0 = off); and a frame whose two directions disagree
+    by more than ``covariance_gap_threshold`` (its ``q``; 0 = off) takes in a quarter of their
+    gap's outer product, the half gap its midpoint carries. A step the refinement did not
+    run on or did not keep falls back to a diagonal one: standard deviations
+    ``step_translation_stddev`` (m) and ``step_rotation_stddev`` (rad), both multiplied by
     ``max(1, stereo_residual / stereo_residual_reference)`` when a right image is given. A
     lost frame's step has ``LOST_VARIANCE`` on the diagonal, "unknown" to a filter. The pose
     covariance composes the steps' along the chain since the reset.
@@ -298,6 +306,8 @@ class OdometerConfig:
     # the median two-way disagreement on the calibration drives (sganvo_ros.vo.covariance_gain)
     covariance_gain_reference: float = COVARIANCE_GAIN_REFERENCE
     covariance_gain_window: int = 100  # frames aligned both ways that the gain's median spans
+    # a frame's disagreement beyond which its covariance takes in its own gap (0 = off)
+    covariance_gap_threshold: float = GAP_THRESHOLD
     lost_stereo_residual: float = 0.3
     lost_photometric_residual: float = 0.2
     lost_cost_growth: float = 2.0
@@ -377,6 +387,11 @@ class OdometerConfig:
         if not (math.isfinite(reference) and reference >= 0):
             raise ValueError(
                 f"covariance_gain_reference must be 0 (off) or a number > 0, got {reference!r}"
+            )
+        threshold = self.covariance_gap_threshold
+        if not (math.isfinite(threshold) and threshold >= 0):
+            raise ValueError(
+                f"covariance_gap_threshold must be 0 (off) or a number > 0, got {threshold!r}"
             )
         if not isinstance(self.covariance_gain_window, int) or self.covariance_gain_window < 1:
             raise ValueError(
@@ -515,6 +530,9 @@ class OdometryEstimate:
     # (sganvo_ros.vo.covariance_gain), and this frame's disagreement (None: not aligned both ways).
     covariance_gain: float = 1.0
     two_way_disagreement: float | None = None
+    # The frame's own two-way gap d d^T / 4, already in step_covariance and not in its terms
+    # (None: aligned one way, or the directions agreed within covariance_gap_threshold).
+    gap_covariance: np.ndarray | None = None
 
     @property
     def tracking_lost(self) -> bool:
@@ -541,6 +559,19 @@ def _starts_without_a_last_motion(start: torch.Tensor) -> list[torch.Tensor]:
     cost each.
     """
     return [torch.eye(4, dtype=start.dtype, device=start.device), torch.linalg.inv(start)]
+
+
+@dataclass(frozen=True)
+class _StepCovariance:
+    """What :meth:`Odometer._step_covariance` gives a frame (the fallback: ``step`` alone)."""
+
+    step: np.ndarray  # [6, 6] of T_prev_cur
+    key: np.ndarray | None = None  # [6, 6] of T_key_cur; None: the keyframe did not carry it
+    step_terms: CovarianceTerms | None = None  # None: the fixed fallback
+    key_terms: CovarianceTerms | None = None
+    gain: float = 1.0
+    disagreement: float | None = None  # None: aligned one way
+    gap: np.ndarray | None = None  # [6, 6] the frame's gap in step (covariance_gain.py)
 
 
 class _Done:
@@ -793,7 +824,7 @@ class Odometer:
         network_t_prev_cur = np.eye(4) if held else rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
         depth_m = depth[0, 0].float().cpu().numpy()
-        covariance_terms = key_terms = None
+        covariance_terms = key_terms = gap = None
         gain, frame_disagreement = 1.0, None
         if first:
             step_covariance, covariance_source = np.zeros((6, 6)), "first"
@@ -811,8 +842,10 @@ class Odometer:
                 enlargement,
                 self.config.stereo_noise(float(k_net[0, 0]) * base, enlargement),
             )
-            step_covariance, key_covariance, covariance_terms, key_terms = covariance[:4]
-            gain, frame_disagreement = covariance[4:]
+            step_covariance, key_covariance = covariance.step, covariance.key
+            covariance_terms, key_terms = covariance.step_terms, covariance.key_terms
+            gain, frame_disagreement = covariance.gain, covariance.disagreement
+            gap = covariance.gap
             covariance_source = "fixed" if covariance_terms is None else "alignment"
             if key_covariance is None:
                 self._pose_covariance = compose_covariance(
@@ -850,6 +883,7 @@ class Odometer:
             network_depth=depth_m if depth is out.depth else out.depth[0, 0].float().cpu().numpy(),
             covariance_gain=gain,
             two_way_disagreement=frame_disagreement,
+            gap_covariance=gap,
         )
         self._index += 1
         return estimate
@@ -1181,57 +1215,65 @@ class Odometer:
         fx_baseline: float,
         enlargement: float,
         noise: StereoNoise,
-    ) -> tuple[
-        np.ndarray, np.ndarray | None, CovarianceTerms | None, CovarianceTerms | None, float,
-        float | None,
-    ]:  # fmt: skip
-        """Return the step's covariance, that of ``T_key_cur`` (or None), both's terms, the gain.
+    ) -> _StepCovariance:
+        """Return the step's covariance, that of ``T_key_cur``, their terms, the gain and the gap.
 
         The alignment's of a kept refinement (of ``T_key_cur`` when the keyframe carried
         the frame, the step's then carrying the previous frame's alignment against the
         keyframe too; ``fx_baseline`` of the aligned view in px m, ``enlargement`` its width
         over the camera crop's), with the alignment
         ``backward`` when it ran (:func:`~sganvo_ros.vo.two_way.midpoint_terms`), times the
-        gain of the two-way disagreements so far (:mod:`~sganvo_ros.vo.covariance_gain`), else
-        the fixed fallback. Last, the gain and this frame's disagreement (None: one way only).
+        gain of the two-way disagreements so far, plus the frame's own gap when its two
+        directions disagree beyond ``covariance_gap_threshold``
+        (:mod:`~sganvo_ros.vo.covariance_gain`); else the fixed fallback.
         """
         cfg = self.config
         if refinement is None or not refinement.kept or refinement.normal_matrix is None:
-            return fixed_step_covariance(cfg, residual), None, None, None, 1.0, None
+            return _StepCovariance(fixed_step_covariance(cfg, residual))
         aligned = t_prev_cur if t_key_cur is None else t_key_cur
         # the step's or T_key_cur's
         aligned_terms = alignment_terms(refinement, aligned, fx_baseline, enlargement)
-        frame_disagreement = None
+        frame_disagreement, gap = None, None
         if backward is not None and backward.normal_matrix is not None:
             t_cur_prev = np.linalg.inv(aligned)
             backward_terms = alignment_terms(backward, t_cur_prev, fx_baseline, enlargement)
             inverted = tuple(inverse_step_covariance(c, t_cur_prev) for c in backward_terms)
+            forward_motion = rigid_float64(refinement.motion)
+            backward_motion = np.linalg.inv(rigid_float64(backward.motion))
             frame_disagreement = disagreement(
-                rigid_float64(refinement.motion),
+                forward_motion,
                 calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise),
-                np.linalg.inv(rigid_float64(backward.motion)),
+                backward_motion,
                 calibrated_covariance(*inverted, cfg.covariance_scale, noise),
             )
             self._disagreements.record(frame_disagreement, cfg.covariance_gain_window)
             aligned_terms = midpoint_terms(aligned_terms, inverted)
+            gap = gap_covariance(
+                two_way_gap(forward_motion, backward_motion),
+                frame_disagreement,
+                cfg.covariance_gap_threshold,
+            )
         gain = self._disagreements.gain(cfg.covariance_gain_reference)
         aligned_terms = tuple(gain * term for term in aligned_terms)
+        aligned_covariance = calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise)
+        if gap is not None:
+            aligned_covariance = aligned_covariance + gap
         if t_key_cur is None:
-            step = calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise)
-            return step, None, aligned_terms, None, gain, frame_disagreement
+            return _StepCovariance(
+                aligned_covariance, None, aligned_terms, None, gain, frame_disagreement, gap
+            )
         t_key_prev = rigid_float64(self._keyframe.t_key_prev)
         previous_terms = self._keyframe.key_prev_terms or (None,) * len(aligned_terms)
         step_terms = tuple(
             step_from_keyframe(current, t_key_cur, previous, t_key_prev)
             for current, previous in zip(aligned_terms, previous_terms, strict=True)
         )
-        return (
-            calibrated_covariance(*step_terms, cfg.covariance_scale, noise),
-            calibrated_covariance(*aligned_terms, cfg.covariance_scale, noise),
-            step_terms,
-            aligned_terms,
-            gain,
-            frame_disagreement,
+        step = calibrated_covariance(*step_terms, cfg.covariance_scale, noise)
+        if gap is not None:  # of T_key_cur: the step's, moved into the previous frame's axes
+            gap = step_from_keyframe(gap, t_key_cur, None, t_key_prev)
+            step = step + gap
+        return _StepCovariance(
+            step, aligned_covariance, step_terms, aligned_terms, gain, frame_disagreement, gap
         )
 
     def _check_inputs(self, left, right, intrinsics, baseline) -> None:
