@@ -130,11 +130,12 @@
                               # pixel weights assume: pixels whose depth noise moves their
                               # residual most pull less; -1 = auto (0.05 on a narrow pair such
                               # as a ZED, RealSense or OAK-D, off on a wide one); 0 = off
-    refine_occlusion_px: 0.0  # [live, 0..100] leave out of the alignment each point that lands
-                              # where the other image's stereo depth is nearer by more than
-                              # this disparity (px): the background a nearer object uncovers.
-                              # 0.5 cuts the drift through a ZED- or OAK-D-like pair; it adds
-                              # some through KITTI's and a D435-like one; 0 = off
+    refine_occlusion_px: -1.0 # [live, -1 or >= 0] leave out of the alignment each point that
+                              # lands where the other image's stereo depth is nearer by more
+                              # than this disparity (px): the background a nearer object
+                              # uncovers. -1 = auto (1 px on a narrow pair such as a ZED,
+                              # RealSense or OAK-D, off on a wide one, where it adds drift);
+                              # 0 = off
     slow_blur_px: 1.0         # [live, 0..10] while the keyframe carries the frames (a robot
                               # that creeps), blur both images by this Gaussian sigma (px at
                               # 416 wide) before the alignment: across a fraction of a pixel of
@@ -176,7 +177,7 @@
     # covariances) over covariance_gain_reference, the median on the calibration drives,
     # multiplies a refined step's covariance when it is above 1: a camera whose stereo
     # matches err more than the calibration's is reported as such (0 = off).
-    covariance_gain_reference: 0.947      # [0, 1e6]
+    covariance_gain_reference: 0.918      # [0, 1e6]
     covariance_gain_window: 100           # [1, 100000] frames aligned both ways
     # The gap [live]: a frame whose two directions disagree beyond this (the 99 % point of
     # chi-square, in the same units) takes a quarter of their gap's outer product into its

@@ -194,8 +194,8 @@ def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None
     the light (3x3 rays a pixel), and this drive renders one ray a pixel, whose aliased
     edges make block matches err more. The covariance gain learns that from the two
     alignment directions' disagreement, and the frames whose directions disagree beyond
-    chi-square's 99 % point take in their gap: this drive scores 1.59 with both, 1.91 with
-    the gain alone, 2.07 with the gap alone and 2.57 with neither.
+    chi-square's 99 % point take in their gap: this drive scores 1.61 with both, 2.07 with
+    the gain alone, 2.23 with the gap alone and 2.97 with neither.
     """
     result = _step_consistency(zed_drive)
     assert result["frames"] >= 45, result["frames"]
@@ -206,8 +206,8 @@ def test_the_covariance_through_a_robot_rig_matches_the_error(zed_drive) -> None
 def test_the_covariance_gain_learns_that_a_one_ray_cameras_matches_err_more(zed_drive) -> None:
     """The same drive without the gain: a covariance too sure, and a gain of 1 throughout.
 
-    The two directions disagree by a median of 1.55 on this drive (0.947 on the 3x3-ray
-    calibration drives), so the gain ends at 1.63 and the mean NEES falls from 2.07 to 1.59.
+    The two directions disagree by a median of 1.84 on this drive (0.918 on the 3x3-ray
+    calibration drives), so the gain ends at 2.01 and the mean NEES falls from 2.23 to 1.61.
     """
     without = _step_consistency(zed_drive, OdometerConfig(covariance_gain_reference=0.0))
     with_gain = _step_consistency(zed_drive)
@@ -221,7 +221,7 @@ def test_the_frames_whose_directions_disagree_take_in_their_gap(zed_drive) -> No
     """The same drive without the gap: its heavy tail of frames too sure.
 
     14 of its 49 steps disagree beyond the 99 % point, and their gaps take the mean NEES from
-    1.91 to 1.59. Without the gap's dependence on each frame's own two directions this
+    2.07 to 1.61. Without the gap's dependence on each frame's own two directions this
     would not fall.
     """
     without = _step_consistency(zed_drive, OdometerConfig(covariance_gap_threshold=0.0))

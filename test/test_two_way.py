@@ -5,6 +5,7 @@ from vo_testkit import INTRINSICS, PERIOD_NS, START_NS, texture_frames, tiny_mod
 
 from sganvo_ros.geometry import pose_vec_to_mat, so3_exp, so3_log
 from sganvo_ros.vo.odometer import (
+    AUTO_OCCLUSION_PX,
     BACKWARD_ITERATIONS,
     Odometer,
     OdometerConfig,
@@ -170,6 +171,22 @@ def test_the_directions_are_checked():
     with pytest.raises(ValueError, match="alignment_directions"):
         OdometerConfig(alignment_directions="sideways")
     assert OdometerConfig().aligns_both_ways(30.0) and not OdometerConfig().aligns_both_ways(130.0)
+
+
+def test_the_occlusion_test_is_on_by_default_through_a_narrow_pair_alone(monkeypatch):
+    calls = _recording(monkeypatch)
+    _run(OdometerConfig(keyframe_max_flow_px=0.0), NARROW)
+    assert calls and all(c["config"].occlusion_disparity_px == AUTO_OCCLUSION_PX for c in calls)
+    calls.clear()
+    _run(OdometerConfig(keyframe_max_flow_px=0.0), WIDE)
+    assert calls and all(c["config"].occlusion_disparity_px == 0.0 for c in calls)
+    assert OdometerConfig().occlusion_px(30.0) == AUTO_OCCLUSION_PX == 1.0
+    assert OdometerConfig().occlusion_px(130.0) == 0.0
+    assert OdometerConfig(refine_occlusion_px=0.5).occlusion_px(130.0) == 0.5
+    assert OdometerConfig(refine_occlusion_px=0.0).occlusion_px(30.0) == 0.0
+    for bad in (-0.5, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="refine_occlusion_px"):
+            OdometerConfig(refine_occlusion_px=bad)
 
 
 def test_the_occlusion_test_gets_the_depth_of_the_image_each_alignment_warps_into(monkeypatch):

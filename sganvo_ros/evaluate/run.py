@@ -213,7 +213,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--refine-occlusion-px",
         type=non_negative_float,
         help="leave out of the alignment the points hidden behind a surface nearer by this "
-        "disparity (px) in the image they are warped into (default: the odometer's, 0 = off)",
+        "disparity (px) in the image they are warped into (default: the odometer's, -1 = auto: "
+        "1 px on a narrow stereo pair, off on a wide one; 0 = off)",
     )
     parser.add_argument(
         "--alignment-directions",

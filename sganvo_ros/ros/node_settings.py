@@ -251,11 +251,11 @@ class NodeSettings:
         ),
     )
     refine_occlusion_px: float = field(
-        default=0.0,
+        default=-1.0,
         **_doc(
             "leave out points hidden behind a surface nearer by this disparity (px) in the "
-            "image they are warped into; 0 = off",
-            (0.0, 100.0),
+            "image they are warped into; 0 = off, -1 = auto (1 px on a narrow pair)",
+            (-1.0, 100.0),
             live=True,
         ),
     )

@@ -113,8 +113,9 @@ LOST_VARIANCE = 1e9  # covariance diagonal of a lost frame's step: "unknown" to 
 MIN_ALIGNMENT_MEASURED = 0.05  # below this measured fraction, align under the fused depth
 # covariance_gain_reference: the median two-way disagreement of block matching's narrow-pair
 # calibration drives (bench/covariance_consistency.py)
-COVARIANCE_GAIN_REFERENCE = 0.947
+COVARIANCE_GAIN_REFERENCE = 0.918
 AUTO_DEPTH_NOISE_PX = 0.05  # refine_depth_noise_px on a narrow pair (docs/odometer_accuracy.md)
+AUTO_OCCLUSION_PX = 1.0  # refine_occlusion_px on a narrow pair (docs/odometer_accuracy.md)
 # alignment_directions: "auto" aligns both ways on a narrow pair, forward on a wide one
 ALIGNMENT_DIRECTIONS = ("auto", "forward", "both")
 # stereo_subpixel_slope: "auto" fits the slope on a narrow pair, where the floor fills the band
@@ -208,10 +209,11 @@ class OdometerConfig:
     helps, and off on a wide one such as KITTI's, where it costs a little;
     ``docs/odometer_accuracy.md``). ``refine_occlusion_px``: leave out of the alignment each
     point that lands, in the image it is warped into, where that image's stereo depth is
-    nearer by more than this disparity (px of each level; 0 = off, the default): the
-    background a nearer object uncovers as the camera advances. Through the ZED- and
-    OAK-D-like rigs 0.5 cuts the drift by a third to two thirds; through KITTI's rig and the
-    D435-like one it adds drift, so it is off (``docs/odometer_accuracy.md``, "An occlusion
+    nearer by more than this disparity (px of each level; 0 = off; -1 = auto, the default:
+    ``AUTO_OCCLUSION_PX`` on a narrow pair and off on a wide one): the background a nearer
+    object uncovers as the camera advances. Through the robot rigs' narrow pairs 1 px cuts
+    the drift on seven of eight drives through pixels that integrate the light; through
+    KITTI's wide pair any threshold adds drift (``docs/odometer_accuracy.md``, "An occlusion
     test under the motion"). ``slow_blur_px``: while the camera moves slowly (the
     keyframe carries the frames), both images are blurred by this Gaussian sigma (px at the
     network's width) before the alignment: across a fraction of a pixel of flow a frame, the
@@ -282,7 +284,7 @@ class OdometerConfig:
     align_width: int = 0
     keyframe_max_flow_px: float = 2.0
     refine_depth_noise_px: float = -1.0
-    refine_occlusion_px: float = 0.0
+    refine_occlusion_px: float = -1.0
     slow_blur_px: float = 1.0
     stereo_depth: bool = True
     stereo_matcher: str = AUTO_MATCHER
@@ -335,6 +337,14 @@ class OdometerConfig:
             raise ValueError(
                 "refine_depth_noise_px must be -1 (auto), 0 (off) or a disparity noise in px, "
                 f"got {self.refine_depth_noise_px!r}"
+            )
+        if not (
+            self.refine_occlusion_px == -1
+            or (math.isfinite(self.refine_occlusion_px) and self.refine_occlusion_px >= 0)
+        ):
+            raise ValueError(
+                "refine_occlusion_px must be -1 (auto), 0 (off) or a disparity in px, "
+                f"got {self.refine_occlusion_px!r}"
             )
         if not (math.isfinite(self.slow_blur_px) and 0 <= self.slow_blur_px <= MAX_BLUR_PX):
             raise ValueError(
@@ -411,7 +421,6 @@ class OdometerConfig:
             finest_level=self.refine_finest_level,
             full_size_iterations=self.refine_full_size_iterations,
             coarse_tolerance=self.refine_coarse_tolerance,
-            occlusion_disparity_px=self.refine_occlusion_px,
         )
 
     def depth_noise_px(self, fx_baseline_px: float) -> float:
@@ -423,6 +432,16 @@ class OdometerConfig:
         if self.refine_depth_noise_px >= 0:
             return self.refine_depth_noise_px
         return AUTO_DEPTH_NOISE_PX if stereo_pair(fx_baseline_px) == "narrow" else 0.0
+
+    def occlusion_px(self, fx_baseline_px: float) -> float:
+        """Return the alignment's ``occlusion_disparity_px`` for a rig of this ``fx * baseline``.
+
+        ``auto`` (-1): ``AUTO_OCCLUSION_PX`` on a narrow pair
+        (:func:`~sganvo_ros.vo.stereo_depth.stereo_pair`, network px m), none on a wide one.
+        """
+        if self.refine_occlusion_px >= 0:
+            return self.refine_occlusion_px
+        return AUTO_OCCLUSION_PX if stereo_pair(fx_baseline_px) == "narrow" else 0.0
 
     def aligns_both_ways(self, fx_baseline_px: float) -> bool:
         """Whether ``alignment_directions`` aligns both ways on a rig of this ``fx * baseline``.
@@ -1089,6 +1108,7 @@ class Odometer:
             self.refinement,
             levels=self.refinement.levels + view.extra_levels,
             depth_noise_px=self.config.depth_noise_px(fx_baseline / view.scale),
+            occlusion_disparity_px=self.config.occlusion_px(fx_baseline / view.scale),
             blur_px=blur_px,
         )
         last = self._last_motion if self.config.try_last_motion else None
