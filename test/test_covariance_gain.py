@@ -52,13 +52,18 @@ def test_the_gap_is_the_difference_in_the_covariance_convention():
 
 
 def test_a_frame_takes_in_its_gap_only_beyond_the_threshold():
-    gap = np.array([0.0, -0.01, 0.03, 0.0, 0.002, 0.0])
+    forward = _transform(0.1, 0.0, 1.0, 0.0, 0.02, 0.0)
+    backward = _transform(0.1, 0.01, 0.97, 0.0, 0.018, 0.0)
+    gap = two_way_gap(forward, backward)
     expected = np.outer(gap, gap) / 4.0  # the midpoint carries half of the gap
-    np.testing.assert_allclose(gap_covariance(gap, GAP_THRESHOLD + 0.1, GAP_THRESHOLD), expected)
-    np.testing.assert_allclose(gap_covariance(gap, math.inf, GAP_THRESHOLD), expected)
-    assert gap_covariance(gap, GAP_THRESHOLD, GAP_THRESHOLD) is None  # within the bound
-    assert gap_covariance(gap, math.nan, GAP_THRESHOLD) is None
-    assert gap_covariance(gap, 1e6, 0.0) is None  # off
+    motions = (forward, backward)
+    np.testing.assert_allclose(
+        gap_covariance(*motions, GAP_THRESHOLD + 0.1, GAP_THRESHOLD), expected
+    )
+    np.testing.assert_allclose(gap_covariance(*motions, math.inf, GAP_THRESHOLD), expected)
+    assert gap_covariance(*motions, GAP_THRESHOLD, GAP_THRESHOLD) is None  # within the bound
+    assert gap_covariance(*motions, math.nan, GAP_THRESHOLD) is None
+    assert gap_covariance(*motions, 1e6, 0.0) is None  # off
     # chi-square's 99 % point of 6 degrees of freedom, over 6
     assert GAP_THRESHOLD == pytest.approx(16.812 / 6, abs=1e-3)
 
@@ -89,15 +94,22 @@ def _run(config: OdometerConfig, frames) -> list:
     ]
 
 
-def test_the_odometer_multiplies_an_alignments_covariance_by_the_gain_and_not_the_motion():
-    frames = texture_frames(MIN_DISAGREEMENTS + 4)
-    # semi-global matches, dense on these small frames, so that every alignment is kept
-    base = OdometerConfig(
+def _both_ways(**settings) -> OdometerConfig:
+    """Every frame aligned both ways against the frame before it.
+
+    Under semi-global matches, dense on these small frames, so that every alignment is kept.
+    """
+    return OdometerConfig(
         alignment_directions="both",
         alignment_matcher="same",
         keyframe_max_flow_px=0.0,
-        covariance_gap_threshold=0.0,  # the gain alone
+        **settings,
     )
+
+
+def test_the_odometer_multiplies_an_alignments_covariance_by_the_gain_and_not_the_motion():
+    frames = texture_frames(MIN_DISAGREEMENTS + 4)
+    base = _both_ways(covariance_gap_threshold=0.0)  # the gain alone
     off = _run(OdometerConfig(**{**base.to_dict(), "covariance_gain_reference": 0.0}), frames)
     reference = 1e-6  # far below these frames' disagreements: the gain is large
     on = _run(OdometerConfig(**{**base.to_dict(), "covariance_gain_reference": reference}), frames)
@@ -124,12 +136,7 @@ def test_the_odometer_multiplies_an_alignments_covariance_by_the_gain_and_not_th
 
 def test_a_frame_whose_directions_disagree_adds_its_gap_to_its_covariance_not_its_terms():
     frames = texture_frames(MIN_DISAGREEMENTS)
-    base = OdometerConfig(
-        alignment_directions="both",
-        alignment_matcher="same",
-        keyframe_max_flow_px=0.0,
-        covariance_gain_reference=0.0,  # the gap alone
-    )
+    base = _both_ways(covariance_gain_reference=0.0)  # the gap alone
     off = _run(OdometerConfig(**{**base.to_dict(), "covariance_gap_threshold": 0.0}), frames)
     disagreements = sorted(e.two_way_disagreement for e in off if e.two_way_disagreement)
     assert len(disagreements) >= 5

@@ -70,15 +70,18 @@ def disagreement(
     return float(difference @ solved) / 6.0
 
 
-def gap_covariance(gap: np.ndarray, q: float, threshold: float) -> np.ndarray | None:
+def gap_covariance(
+    forward: np.ndarray, backward: np.ndarray, q: float, threshold: float
+) -> np.ndarray | None:
     """Return ``d d^T / 4`` for a frame whose disagreement ``q`` passes ``threshold``, else None.
 
-    ``gap``: :func:`two_way_gap`, in the covariance's axes; ``threshold`` 0 turns it off.
-    An infinite ``q`` (singular covariances) takes the gap in too.
+    ``forward``, ``backward``: the two ``[4, 4]`` of :func:`disagreement`, whose gap ``d``
+    (:func:`two_way_gap`) is in the covariance's axes; ``threshold`` 0 turns it off. An
+    infinite ``q`` (singular covariances) takes the gap in too.
     """
     if threshold <= 0 or not q > threshold:
         return None
-    gap = np.asarray(gap, dtype=np.float64)
+    gap = two_way_gap(forward, backward)
     return np.outer(gap, gap) / 4.0
 
 

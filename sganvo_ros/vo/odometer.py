@@ -76,7 +76,6 @@ from sganvo_ros.vo.covariance_gain import (
     DisagreementHistory,
     disagreement,
     gap_covariance,
-    two_way_gap,
 )
 from sganvo_ros.vo.ground_floor import GroundFloor
 from sganvo_ros.vo.keyframe import Keyframe, mean_flow_px, step_from_keyframe
@@ -429,9 +428,7 @@ class OdometerConfig:
         ``auto`` (-1): ``AUTO_DEPTH_NOISE_PX`` on a narrow pair
         (:func:`~sganvo_ros.vo.stereo_depth.stereo_pair`, network px m), none on a wide one.
         """
-        if self.refine_depth_noise_px >= 0:
-            return self.refine_depth_noise_px
-        return AUTO_DEPTH_NOISE_PX if stereo_pair(fx_baseline_px) == "narrow" else 0.0
+        return _on_a_narrow_pair(self.refine_depth_noise_px, AUTO_DEPTH_NOISE_PX, fx_baseline_px)
 
     def occlusion_px(self, fx_baseline_px: float) -> float:
         """Return the alignment's ``occlusion_disparity_px`` for a rig of this ``fx * baseline``.
@@ -439,9 +436,7 @@ class OdometerConfig:
         ``auto`` (-1): ``AUTO_OCCLUSION_PX`` on a narrow pair
         (:func:`~sganvo_ros.vo.stereo_depth.stereo_pair`, network px m), none on a wide one.
         """
-        if self.refine_occlusion_px >= 0:
-            return self.refine_occlusion_px
-        return AUTO_OCCLUSION_PX if stereo_pair(fx_baseline_px) == "narrow" else 0.0
+        return _on_a_narrow_pair(self.refine_occlusion_px, AUTO_OCCLUSION_PX, fx_baseline_px)
 
     def aligns_both_ways(self, fx_baseline_px: float) -> bool:
         """Whether ``alignment_directions`` aligns both ways on a rig of this ``fx * baseline``.
@@ -556,6 +551,13 @@ class OdometryEstimate:
     @property
     def tracking_lost(self) -> bool:
         return self.lost_reason is not None
+
+
+def _on_a_narrow_pair(setting: float, narrow: float, fx_baseline_px: float) -> float:
+    """Return ``setting`` unless it is auto (-1): then ``narrow`` on a narrow pair, else 0."""
+    if setting >= 0:
+        return setting
+    return narrow if stereo_pair(fx_baseline_px) == "narrow" else 0.0
 
 
 def fixed_step_covariance(config: OdometerConfig, stereo_residual: float | None) -> np.ndarray:
@@ -1269,9 +1271,7 @@ class Odometer:
             self._disagreements.record(frame_disagreement, cfg.covariance_gain_window)
             aligned_terms = midpoint_terms(aligned_terms, inverted)
             gap = gap_covariance(
-                two_way_gap(forward_motion, backward_motion),
-                frame_disagreement,
-                cfg.covariance_gap_threshold,
+                forward_motion, backward_motion, frame_disagreement, cfg.covariance_gap_threshold
             )
         gain = self._disagreements.gain(cfg.covariance_gain_reference)
         aligned_terms = tuple(gain * term for term in aligned_terms)
