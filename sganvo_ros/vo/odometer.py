@@ -845,12 +845,10 @@ class Odometer:
         network_t_prev_cur = np.eye(4) if held else rigid_float64(out.t_prev_cur[0])
         self._network_pose = self._network_pose @ network_t_prev_cur
         depth_m = depth[0, 0].float().cpu().numpy()
-        covariance_terms = key_terms = gap = None
-        gain, frame_disagreement = 1.0, None
         if first:
-            step_covariance, covariance_source = np.zeros((6, 6)), "first"
+            covariance, covariance_source = _StepCovariance(np.zeros((6, 6))), "first"
         elif lost_reason is not None:
-            step_covariance, covariance_source = LOST_VARIANCE * np.eye(6), "lost"
+            covariance, covariance_source = _StepCovariance(LOST_VARIANCE * np.eye(6)), "lost"
         else:
             key_cur = None if t_key_cur is None else rigid_float64(t_key_cur)
             covariance = self._step_covariance(
@@ -863,23 +861,19 @@ class Odometer:
                 enlargement,
                 self.config.stereo_noise(float(k_net[0, 0]) * base, enlargement),
             )
-            step_covariance, key_covariance = covariance.step, covariance.key
-            covariance_terms, key_terms = covariance.step_terms, covariance.key_terms
-            gain, frame_disagreement = covariance.gain, covariance.disagreement
-            gap = covariance.gap
-            covariance_source = "fixed" if covariance_terms is None else "alignment"
-            if key_covariance is None:
+            covariance_source = "fixed" if covariance.step_terms is None else "alignment"
+            if covariance.key is None:
                 self._pose_covariance = compose_covariance(
-                    self._pose_covariance, self._pose, step_covariance, t_prev_cur
+                    self._pose_covariance, self._pose, covariance.step, t_prev_cur
                 )
             else:
                 keyframe = self._keyframe
                 self._pose_covariance = compose_covariance(
-                    keyframe.pose_covariance, keyframe.pose, key_covariance, key_cur
+                    keyframe.pose_covariance, keyframe.pose, covariance.key, key_cur
                 )
         self._pose = self._pose @ t_prev_cur
         if lost_reason is None:
-            self._follow_keyframe(view, t_key_cur, alignment_depth, key_terms)
+            self._follow_keyframe(view, t_key_cur, alignment_depth, covariance.key_terms)
         dt_s = None if first else (stamp_ns - previous_stamp_ns) * 1e-9
         estimate = OdometryEstimate(
             index=self._index,
@@ -894,17 +888,17 @@ class Odometer:
             photometric_residual=None if refinement is None else refinement.residual,
             lost_reason=lost_reason,
             stereo_measured=measured,
-            step_covariance=step_covariance,
+            step_covariance=covariance.step,
             covariance_source=covariance_source,
-            step_covariance_terms=covariance_terms,
+            step_covariance_terms=covariance.step_terms,
             pose_covariance=self._pose_covariance.copy(),
             hidden_reset=hidden_reset,
             network_t_prev_cur=network_t_prev_cur,
             network_t_odom_cam=self._network_pose.copy(),
             network_depth=depth_m if depth is out.depth else out.depth[0, 0].float().cpu().numpy(),
-            covariance_gain=gain,
-            two_way_disagreement=frame_disagreement,
-            gap_covariance=gap,
+            covariance_gain=covariance.gain,
+            two_way_disagreement=covariance.disagreement,
+            gap_covariance=covariance.gap,
         )
         self._index += 1
         return estimate
