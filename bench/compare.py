@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from machine import cpu_name, default_network_arithmetic
 from tqdm import tqdm
 
 from sganvo_ros.data import KittiSequence
@@ -409,7 +410,7 @@ def main(argv: list[str] | None = None) -> int:
                 {"drive": sequence.name, "method": label, **figures, **score(sequence, trajectory)}
             )
     (args.out / "compare.json").write_text(json.dumps(rows, indent=2) + "\n")
-    table = markdown(rows)
+    table = f"{cpu_name()}, {default_network_arithmetic()}\n\n{markdown(rows)}"
     (args.out / "compare.md").write_text(table)
     sys.stdout.write(table)
     return 0

@@ -69,7 +69,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from machine import cpu_name
+from machine import cpu_name, default_network_arithmetic
 from tqdm import tqdm
 
 from sganvo_ros.checkpoint import shipped_checkpoint
@@ -548,7 +548,10 @@ def main() -> int:
         "drive", "covariance", "frames", "first / lost", "NEES", "NEES t", "NEES r",
         "in 95 %", "in 95 % t", "in 95 % r",
     ]  # fmt: skip
-    machine = f"{cpu_name()}, one torch thread, torch {torch.__version__}"
+    machine = (
+        f"{cpu_name()}, one torch thread, torch {torch.__version__}, "
+        f"{default_network_arithmetic()}"
+    )
     table = format_table(header, rows)
     text = (
         f"Calibrated on {', '.join(args.calibrate)} and, creeping, "

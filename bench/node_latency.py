@@ -5,7 +5,8 @@ with header stamps taken from the wall clock at publish time; ``vo_node`` runs a
 process (as deployed); a recorder here notes when each odometry message arrives. Latency is
 ``arrival - stamp``: decode, pairing, mailbox, network, publishing and both DDS hops. Frames
 per second counts odometry messages over the time they span. The odometer-only figure is
-``Odometer.step`` in this process with the node's torch thread count. Prints a markdown table.
+``Odometer.step`` in this process with the node's torch thread count and the ``--set`` values
+that are odometer settings too. Prints a markdown table.
 
     .venv/bin/python bench/node_latency.py [--checkpoint C] [--rates 10 30] [--frames 100] \
         [--size 1241x376] [--encoding mono8] [--large-images-profile] [--waiting-pairs 1] \
@@ -33,17 +34,19 @@ initialised ``lite`` network, which takes the same time per frame.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 import rclpy
 import yaml
-from machine import cpu_name
+from machine import cpu_name, default_network_arithmetic
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -59,6 +62,7 @@ from sganvo_ros.ros.conversion import (
 from sganvo_ros.ros.demo import OutputRecorder, start_vo_node, stop_vo_node
 from sganvo_ros.ros.node_settings import bag_topic_parameters
 from sganvo_ros.ros.node_status import COUNTERS
+from sganvo_ros.vo.odometer import OdometerConfig
 
 LARGE_IMAGES_PROFILE = Path(__file__).resolve().parents[1] / "config/fastdds_large_images.xml"
 
@@ -192,13 +196,22 @@ def measure_node(sender, recorder, rate_hz: float, count: int) -> dict:
     }
 
 
-def measure_odometer(checkpoint: Path, frames, threads: int) -> tuple[float, float]:
+def odometer_config(overrides: dict[str, Any]) -> OdometerConfig:
+    """Return the default ``OdometerConfig`` with the ``--set`` values that are its fields."""
+    fields = {f.name for f in dataclasses.fields(OdometerConfig)}
+    return OdometerConfig(**{k: v for k, v in overrides.items() if k in fields})
+
+
+def measure_odometer(
+    checkpoint: Path, frames, threads: int, overrides: dict[str, Any]
+) -> tuple[float, float]:
+    """``Odometer.step`` alone, under :func:`odometer_config` of the ``--set`` values."""
     import torch
 
     from sganvo_ros.vo.odometer import Odometer
 
     torch.set_num_threads(threads)
-    odometer = Odometer.from_checkpoint(checkpoint)
+    odometer = Odometer.from_checkpoint(checkpoint, config=odometer_config(overrides))
     times = []
     for i in range(60):
         frame = frames[i % len(frames)]
@@ -272,8 +285,8 @@ def main(argv: list[str] | None = None) -> int:
             recorder.close()
         # vo_node's torch_threads (0: all cores but one)
         threads = int(overrides.get("torch_threads", 0)) or max(1, (os.cpu_count() or 1) - 1)
-        odometer_mean, odometer_p95 = measure_odometer(checkpoint, frames, threads)
-    machine = f"{cpu_name()}, {os.cpu_count()} cores"
+        odometer_mean, odometer_p95 = measure_odometer(checkpoint, frames, threads, overrides)
+    machine = f"{cpu_name()}, {os.cpu_count()} cores, {default_network_arithmetic()}"
     transport = "fastdds_large_images.xml" if args.large_images_profile else "Fast DDS defaults"
     waiting = "" if args.waiting_pairs is None else f", waiting_pairs {args.waiting_pairs}"
     if args.pipelined_network is not None:

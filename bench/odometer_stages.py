@@ -31,7 +31,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from machine import cpu_name
+from machine import cpu_name, default_network_arithmetic
 
 from sganvo_ros.checkpoint import shipped_checkpoint
 from sganvo_ros.data.kitti import KittiSequence
@@ -84,6 +84,8 @@ STAGES = {
         **_NO_FLOOR
     ),
     "+ the ground as a floor for the depth image (the node's default)": OdometerConfig(),
+    "the node's default, the network in float32": OdometerConfig(network_precision="float32"),
+    "the node's default, the network in bfloat16": OdometerConfig(network_precision="bfloat16"),
     "the node's default, twenty steps at full size": OdometerConfig(
         refine_full_size_iterations=-1
     ),
@@ -153,7 +155,7 @@ def main(argv: list[str] | None = None) -> None:
 
     print(
         f"{len(frames)} frames at 416x128, {args.threads} thread(s), {cpu_name()}, "
-        f"torch {torch.__version__}, {checkpoint.name}\n"
+        f"torch {torch.__version__}, {checkpoint.name}, {default_network_arithmetic()}\n"
     )
     print(
         "| odometer | frame ms mean | frame ms p95 | ahead ms mean | work ms mean "

@@ -69,6 +69,7 @@ validation:
   reversal_every: 0      # > 0: every k-th pair also backwards (network/reversal_corr)
   odometer:              # OdometerConfig of the scored inference path (default: the node's)
     stereo_depth: false  # score the trained network's own depth, not the stereo matcher's
+    network_precision: float32  # the same figures, and best.pt, on every machine
 
 checkpoint:
   interval: 500          # iterations between last.pt writes (all a SIGKILL can lose)

@@ -74,6 +74,7 @@ validation:
   reversal_every: 0      # > 0: every k-th pair also backwards (network/reversal_corr)
   odometer:              # OdometerConfig of the scored odometer (default: the node's)
     stereo_depth: false  # score the trained network's own depth, not the stereo matcher's
+    network_precision: float32  # the same figures, and best.pt, on every machine
 
 checkpoint:
   interval: 100          # about six minutes of CPU time

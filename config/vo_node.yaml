@@ -12,6 +12,10 @@
                               # sganvo_lite.pt (KITTI-shaped), robot = sganvo_robot.pt (fine-tuned
                               # through low, narrow robot stereo cameras: ZED, RealSense, OAK-D)
     device: "cpu"             # torch device: cpu, cuda, cuda:1, ...
+    network_precision: auto   # the network's arithmetic: float32, bfloat16 (its convolutions
+                              # faster on a CPU with AVX-512 BF16 or AMX, slower elsewhere),
+                              # or auto: bfloat16 on such a CPU, float32 elsewhere; the stereo
+                              # depth and the alignment stay float32 (README, Speed and memory)
     torch_threads: 0          # [0, 1024] CPU threads for torch and OpenCV; 0 = all cores but one, which is
                               # left to the executor and DDS (more starve them on small machines)
 

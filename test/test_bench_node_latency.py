@@ -41,3 +41,9 @@ def test_a_node_parameter_is_set_by_name_with_its_value_read_as_yaml():
 def test_a_parameter_without_a_value_is_a_one_line_error():
     with pytest.raises(SystemExit, match="NAME=VALUE"):
         node_latency._parameter("torch_threads")
+
+
+def test_the_odometer_alone_takes_the_set_values_that_are_odometer_settings():
+    config = node_latency.odometer_config({"network_precision": "bfloat16", "torch_threads": 2})
+    assert config.network_precision == "bfloat16"
+    assert node_latency.odometer_config({}) == node_latency.OdometerConfig()

@@ -14,6 +14,7 @@ from sganvo_ros.data.kitti2bag import convert
 from sganvo_ros.evaluate.cli import main
 from sganvo_ros.evaluate.run import add_arguments
 from sganvo_ros.pose_file import read_poses
+from sganvo_ros.vo.network_precision import NETWORK_PRECISIONS
 from sganvo_ros.vo.odometer import (
     ALIGNMENT_DIRECTIONS,
     FrameFailure,
@@ -218,14 +219,14 @@ def test_the_alignment_options_reach_the_odometer(inputs, tmp_path, monkeypatch)
     options += ["--refine-full-size-iterations", "5"]
     options += ["--keyframe-max-flow-px", "0", "--slow-blur-px", "2.5"]
     options += ["--alignment-directions", "forward", "--no-ground-floor"]
-    options += ["--refine-occlusion-px", "0.5"]
+    options += ["--refine-occlusion-px", "0.5", "--network-precision", "float32"]
     assert main(args + options + ["--out", str(tmp_path / "out")]) == 0
     assert seen[0].ground_floor is False
     assert seen[0].align_width == 144 and seen[0].refine_finest_level == 1
     assert seen[0].refine_full_size_iterations == 5
     assert seen[0].keyframe_max_flow_px == 0.0 and seen[0].slow_blur_px == 2.5
     assert seen[0].alignment_directions == "forward"
-    assert seen[0].refine_occlusion_px == 0.5
+    assert seen[0].refine_occlusion_px == 0.5 and seen[0].network_precision == "float32"
 
 
 def test_the_spelt_out_alignment_directions_are_the_odometers():
@@ -233,6 +234,8 @@ def test_the_spelt_out_alignment_directions_are_the_odometers():
     add_arguments(parser)
     (action,) = [a for a in parser._actions if a.dest == "alignment_directions"]
     assert tuple(action.choices) == ALIGNMENT_DIRECTIONS
+    (action,) = [a for a in parser._actions if a.dest == "network_precision"]
+    assert tuple(action.choices) == NETWORK_PRECISIONS
 
 
 def test_a_refinement_level_beyond_the_pyramid_is_one_error_line(inputs, tmp_path, capsys):

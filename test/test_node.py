@@ -541,11 +541,18 @@ def test_bad_parameters_are_one_error_line(checkpoint, capfd, parameter, words):
         ("fallback_baseline", math.inf),
         ("base_to_camera_translation", [0.0, math.nan, 0.0]),
         ("alignment_directions", "backwards"),
+        ("network_precision", "float16"),
     ],
 )
 def test_invalid_settings_name_the_parameter(name, value):
     with pytest.raises(ValueError, match=f"invalid vo_node parameter\\(s\\): {name}="):
         NodeSettings(**{name: value})
+
+
+def test_the_network_precision_reaches_the_odometer():
+    assert NodeSettings().odometer_config().network_precision == "auto"
+    settings = NodeSettings(network_precision="bfloat16")
+    assert settings.odometer_config().network_precision == "bfloat16"
 
 
 def test_fallback_intrinsics_are_unset_only_when_all_four_are_zero():

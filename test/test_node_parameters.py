@@ -184,7 +184,7 @@ def test_the_tunables_are_live_and_the_structure_is_not():
         "warn_period",
     }
     structural = {"checkpoint", "device", "torch_threads", "qos_reliability", "qos_depth"}
-    structural |= {"input_fit", "align_width"}
+    structural |= {"input_fit", "align_width", "network_precision"}
     structural |= {"odom_frame", "base_frame", "camera_frame", "publish_tf", "publish_camera_tf"}
     structural |= {"base_to_camera_translation", "base_to_camera_rotation", "camera_tf_timeout"}
     structural |= {"reset_every", "trajectory_file", "status_period"}

@@ -95,7 +95,9 @@ def test_window_reset_keeps_the_motion_across_the_boundary(drive):
     """Resets every N = 3 frames zero the memory, yet the step across keeps both frames."""
     model = tiny_model()
     # the raw network motion (no photometric refinement), to compare with the model's own step
-    odometer = Odometer(model, OdometerConfig(reset_every=-1, refine_iterations=0))
+    odometer = Odometer(
+        model, OdometerConfig(reset_every=-1, refine_iterations=0, network_precision="float32")
+    )
     estimates = [
         odometer.step(f.left, f.right, f.intrinsics, f.stamp_ns, f.baseline) for f in drive
     ]

@@ -47,6 +47,9 @@ def test_shipped_yaml_files_load():
     lite = load_config(REPO / "config" / "train_lite.yaml")
     assert lite.model.preset == "lite"
     lite.model.build()
+    # validation scores in float32 on every machine, whatever the node's auto precision
+    assert paper.validation.odometer.network_precision == "float32"
+    assert lite.validation.odometer.network_precision == "float32"
 
 
 def test_round_trip_through_yaml(tmp_path):

@@ -224,6 +224,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "odometer's, auto: both ways on a narrow stereo pair, forward on a wide one)",
     )
     parser.add_argument(
+        "--network-precision",
+        # network_precision.NETWORK_PRECISIONS; spelt out so the light subcommands never load torch
+        choices=("auto", "float32", "bfloat16"),
+        help="the network's arithmetic (default: the odometer's, auto: bfloat16 on a CPU with "
+        "bfloat16 instructions, float32 elsewhere)",
+    )
+    parser.add_argument(
         "--slow-blur-px",
         type=non_negative_float,
         help="blur both images by this Gaussian sigma (px) before aligning while the keyframe "
@@ -296,6 +303,7 @@ def run(args: argparse.Namespace) -> int:
         "refine_occlusion_px": args.refine_occlusion_px,
         "slow_blur_px": args.slow_blur_px,
         "alignment_directions": args.alignment_directions,
+        "network_precision": args.network_precision,
     }
     refinement = {key: value for key, value in given.items() if value is not None}
     odometer = Odometer.from_checkpoint(

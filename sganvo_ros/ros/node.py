@@ -165,6 +165,11 @@ class VoNode(Node):
             f"left {self.resolve_topic_name(s.left_image_topic)}, "
             f"right {self.resolve_topic_name(s.right_image_topic)}"
         )
+        if self.odometer.network.emulated:
+            self.get_logger().warning(
+                f"network_precision bfloat16: {s.device} has no bfloat16 arithmetic of its "
+                "own, so the network runs slower than in float32"
+            )
 
     def _create_interfaces(self) -> None:
         s = self.settings

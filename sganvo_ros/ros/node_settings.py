@@ -28,6 +28,7 @@ from sganvo_ros.ros.conversion import (
 )
 from sganvo_ros.vo.covariance_gain import GAP_THRESHOLD
 from sganvo_ros.vo.network_input import INPUT_FITS
+from sganvo_ros.vo.network_precision import NETWORK_PRECISIONS
 from sganvo_ros.vo.odometer import (
     ALIGNMENT_DIRECTIONS,
     ALIGNMENT_MATCHER_CHOICES,
@@ -64,6 +65,10 @@ class NodeSettings:
         default="", **_doc("model checkpoint, or a shipped model: empty or lite, or robot")
     )
     device: str = field(default="cpu", **_doc("torch device: cpu, cuda, cuda:1, ..."))
+    network_precision: str = field(
+        default="auto",
+        **_doc("the network's arithmetic: float32, bfloat16, or auto (bfloat16 on a CPU with it)"),
+    )
     torch_threads: int = field(
         default=0,
         **_doc("CPU threads for torch and OpenCV; 0 = all cores but one (left to ROS)", (0, 1024)),
@@ -464,6 +469,10 @@ class NodeSettings:
                 " or ".join(ALIGNMENT_DIRECTIONS),
             ),
             "input_fit": (self.input_fit in INPUT_FITS, " or ".join(INPUT_FITS)),
+            "network_precision": (
+                self.network_precision in NETWORK_PRECISIONS,
+                " or ".join(NETWORK_PRECISIONS),
+            ),
             "stereo_subpixel_slope": (
                 self.stereo_subpixel_slope in SUBPIXEL_SLOPES,
                 " or ".join(SUBPIXEL_SLOPES),
@@ -550,6 +559,7 @@ class NodeSettings:
             refine_occlusion_px=self.refine_occlusion_px,
             slow_blur_px=self.slow_blur_px,
             input_fit=self.input_fit,
+            network_precision=self.network_precision,
             covariance_scale=self.covariance_scale,
             covariance_disparity_stddev_px=self.covariance_disparity_stddev_px,
             covariance_disparity_offset_px=self.covariance_disparity_offset_px,

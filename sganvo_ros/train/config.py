@@ -183,7 +183,9 @@ class ValidationSection:
     snippet_length: int = 5
     best_metric: str = "network/t_rel"
     reversal_every: int = 0
-    odometer: OdometerConfig = field(default_factory=lambda: OdometerConfig(stereo_depth=False))
+    odometer: OdometerConfig = field(
+        default_factory=lambda: OdometerConfig(stereo_depth=False, network_precision="float32")
+    )
 
 
 @dataclass

@@ -52,7 +52,10 @@ LOGGER = logging.getLogger(__name__)
 # alone (the paper's method: its own motion chained, its own depth) and the odometer as
 # ``validation.odometer`` configures it (the network plus refinement, and fusion if on).
 PATHS = ("network", "odometer")
-NETWORK_ALONE = OdometerConfig(refine_iterations=0, stereo_depth=False)
+# float32: the network's validation figures, and so best.pt, the same on every machine
+NETWORK_ALONE = OdometerConfig(
+    refine_iterations=0, stereo_depth=False, network_precision="float32"
+)
 
 
 @dataclass
@@ -110,7 +113,8 @@ def run_drive(
     (or None); without it no depth metrics are computed. ``reversal_every`` > 0 keeps the
     frames and runs every such pair forwards and backwards through the network alone.
     """
-    odometer = Odometer(model, config=odometer_config, device=str(device))
+    config = odometer_config or OdometerConfig(network_precision="float32")
+    odometer = Odometer(model, config=config, device=str(device))
     numbers: list[int] = []
     estimates: dict[str, list[np.ndarray]] = {path: [] for path in PATHS}
     results = {path: DriveResult(name=name) for path in PATHS}

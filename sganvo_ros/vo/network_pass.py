@@ -37,10 +37,11 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from sganvo_ros.model.sganvo import SGANVO, GeneratedFrame, Hidden, SGANVOState
+from sganvo_ros.model.sganvo import GeneratedFrame, Hidden, SGANVOState
 from sganvo_ros.vo.alignment_view import AlignmentView
 from sganvo_ros.vo.ground_floor import GroundFloor
 from sganvo_ros.vo.network_input import InputFit
+from sganvo_ros.vo.network_precision import PrecisionNetwork
 
 
 @dataclass(frozen=True)
@@ -73,8 +74,10 @@ class RecurrenceAhead:
     same tensors come out whoever asks, so the trajectory does not depend on who did.
     """
 
-    def __init__(self, model: SGANVO, make_state: Callable[[], SGANVOState]) -> None:
-        self._model = model
+    def __init__(
+        self, network: PrecisionNetwork, make_state: Callable[[], SGANVOState]
+    ) -> None:
+        self._network = network
         self._make_state: Callable[[], SGANVOState] | None = make_state
         self._state: SGANVOState | None = None
         self._hidden: dict[bool, Hidden] = {}
@@ -91,8 +94,8 @@ class RecurrenceAhead:
             if reset not in self._hidden:
                 state = self._state_locked()
                 with torch.inference_mode():
-                    start = self._model.reset_hidden(state) if reset else state
-                    self._hidden[reset] = self._model.top_down(start)
+                    start = self._network.reset_hidden(state) if reset else state
+                    self._hidden[reset] = self._network.top_down(start)
             return self._hidden[reset]
 
     def _state_locked(self) -> SGANVOState:

@@ -93,6 +93,7 @@ from sganvo_ros.vo.network_pass import (
     RecurrenceAhead,
     StereoMeasurement,
 )
+from sganvo_ros.vo.network_precision import PrecisionNetwork, check_network_precision
 from sganvo_ros.vo.stereo_depth import (
     AUTO_BLOCK_MIN_FX_BASELINE_PX,
     AUTO_MATCHER,
@@ -220,7 +221,10 @@ class OdometerConfig:
 
     ``input_fit``: how an image of another shape reaches the network size, ``crop`` (the
     centred band of the network's aspect, then a resize: square pixels stay square) or
-    ``stretch`` (a plain resize); :mod:`sganvo_ros.vo.network_input`.
+    ``stretch`` (a plain resize); :mod:`sganvo_ros.vo.network_input`. ``network_precision``:
+    the network's arithmetic, ``float32``, ``bfloat16`` (faster on a CPU with bfloat16
+    instructions, slower elsewhere) or ``auto`` (the default: bfloat16 on such a CPU;
+    :mod:`sganvo_ros.vo.network_precision`).
 
     ``stereo_depth``: fuse stereo matching into the network's depth when a right image is
     given (beyond the paper; false = the network's depth alone); ``stereo_matcher``: the
@@ -296,6 +300,7 @@ class OdometerConfig:
     ground_floor_alignment: bool = True
     stereo_beside_network: bool = False
     input_fit: str = "crop"
+    network_precision: str = "auto"
     default_baseline: float = 0.54  # metres, KITTI's colour pair, when calibration has none
     step_translation_stddev: float = 0.05
     step_rotation_stddev: float = 0.005
@@ -377,6 +382,7 @@ class OdometerConfig:
                 f"stereo matcher must be one of {MATCHER_CHOICES}, got {self.stereo_matcher!r}"
             )
         check_input_fit(self.input_fit)
+        check_network_precision(self.network_precision)
         self.alignment_stereo(AUTO_BLOCK_MIN_FX_BASELINE_PX, 1.0)  # validates the stereo fields
         positive = {
             "default_baseline": self.default_baseline,
@@ -620,8 +626,10 @@ class Odometer:
         self._identities = itertools.count()  # names recurrences (vo/network_pass.py)
         self._stereo_executor: ThreadPoolExecutor | None = None
         self._recurrence_lock = threading.Lock()  # begin() and finish() in two threads
+        config = config or OdometerConfig()
+        self.network = PrecisionNetwork(self.model, config.network_precision)
         self.reset()
-        self.reconfigure(config or OdometerConfig())
+        self.reconfigure(config)
 
     def reconfigure(self, config: OdometerConfig) -> None:
         """Use ``config`` from the next frame on; the pose chain and recurrent state go on.
@@ -630,6 +638,8 @@ class Odometer:
         begun (:meth:`begin`) is redone under the new config when it is finished.
         """
         self.config = config
+        if config.network_precision != self.network.requested:
+            self.network = PrecisionNetwork(self.model, config.network_precision)
         with self._recurrence_lock:
             self._kept = replace(self._kept, identity=next(self._identities))
             self._head = self._kept
@@ -653,7 +663,7 @@ class Odometer:
         state = self.model.initial_state(1, device=self.device, dtype=torch.float32)
         with self._recurrence_lock:
             # the recurrence of the last kept frame, and the one the next begin() continues
-            ahead = RecurrenceAhead(self.model, lambda: state)
+            ahead = RecurrenceAhead(self.network, lambda: state)
             self._kept = Recurrence(ahead, 0, None, next(self._identities))
             self._head = self._kept
         self._pose = np.eye(4)
@@ -764,12 +774,12 @@ class Odometer:
             hidden = recurrence.ahead.hidden(hidden_reset)  # made ahead by prepare_next()
             previous_image = recurrence.ahead.state().previous_image
             baseline_t = torch.tensor([base], dtype=torch.float32, device=self.device)
-            output = self.model.generate(
+            output = self.network.generate(
                 left_t, hidden, previous_image, k_net[None], baseline_t, finest_only=True
             )
 
         def state_after() -> SGANVOState:
-            return self.model.bottom_up(left_t, output, k_net[None], hidden)[1]
+            return self.network.bottom_up(left_t, output, k_net[None], hidden)[1]
 
         return NetworkPass(
             inputs=inputs,
@@ -784,7 +794,7 @@ class Odometer:
             hidden_reset=hidden_reset,
             first=recurrence.stamp_ns is None,
             output=output,
-            ahead=RecurrenceAhead(self.model, state_after),
+            ahead=RecurrenceAhead(self.network, state_after),
             frames_in_window=1 if hidden_reset else frames + 1,
             seconds=time.perf_counter() - start,
         )
