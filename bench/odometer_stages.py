@@ -1,7 +1,9 @@
 """What each stage of the odometer costs and buys: network, motion refinement, stereo fusion.
 
-Runs the shipped model through the ``Odometer`` over one synthetic drive with each inference
-configuration in turn, in this one process and on the same frames (decoded once), and prints
+Runs the shipped model through the ``Odometer`` over one synthetic drive with every inference
+configuration, in this one process and on the same frames (decoded once): each frame is
+stepped by every configuration before the next frame, in an order that turns by one each
+frame, so that a machine whose speed drifts over the run slows every row alike. It prints
 a markdown table of per-frame time and, from the drive's ground truth, t_rel, r_rel (they
 need drives of over 100 m), ATE and depth Abs Rel. The first row is the baseline: the
 network alone, as the paper runs it.
@@ -26,6 +28,7 @@ import argparse
 import logging
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -94,6 +97,55 @@ STAGES = {
 NOT_AHEAD = {"the node's default, nothing run ahead (before)"}
 
 
+@dataclass
+class _StageRun:
+    """One configuration's odometer and what it measured, frame by frame."""
+
+    odometer: Odometer
+    depth_scores: DepthEvaluation = field(
+        default_factory=lambda: DepthEvaluation(DepthEvalConfig())
+    )
+    poses: list[np.ndarray] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+    ahead_seconds: list[float] = field(default_factory=list)
+
+    def step(self, frame, depth: np.ndarray | None, ahead: bool) -> None:
+        """Time one frame's step (and ``prepare_next`` after it when ``ahead``), score it."""
+        start = time.perf_counter()
+        estimate = self.odometer.step(
+            frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
+        )
+        self.seconds.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        if ahead:
+            self.odometer.prepare_next()
+        self.ahead_seconds.append(time.perf_counter() - start)
+        self.poses.append(estimate.t_odom_cam)
+        seen = cropped(depth, estimate.input_crop)
+        scored = evaluate_depth_map(seen, estimate.depth, self.depth_scores.config)
+        if scored is not None:
+            self.depth_scores.images.append(scored)
+
+    def figures(self, name: str, frames) -> tuple[float, ...]:
+        """Frame ms mean and p95, ahead and work ms means, t_rel, r_rel, ATE and Abs Rel."""
+        numbers = np.array([f.index for f in frames])
+        gt = np.stack([f.gt_pose for f in frames])
+        matched = match_trajectories(numbers, gt, numbers, np.stack(self.poses), name=name)
+        odometry = evaluate_matched(matched, OdometryEvalConfig(alignment="none")).metrics()
+        ms = 1000.0 * np.asarray(self.seconds[1:])
+        ahead_ms = 1000.0 * np.asarray(self.ahead_seconds[1:])
+        return (
+            ms.mean(),
+            np.percentile(ms, 95),
+            ahead_ms.mean(),
+            (ms + ahead_ms).mean(),
+            odometry["t_rel_percent"],
+            odometry["r_rel_deg_per_100m"],
+            odometry["ate_m"],
+            self.depth_scores.metrics()["abs_rel"],
+        )
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
@@ -113,45 +165,18 @@ def main(argv: list[str] | None = None) -> None:
         frames = list(sequence.frames())
         truth = [sequence.depth(i) for i in range(len(sequence))]
 
-    rows = []
-    for name, config in STAGES.items():
-        odometer = Odometer.from_checkpoint(checkpoint, config=config)
-        depth_scores = DepthEvaluation(DepthEvalConfig())
-        poses, seconds, ahead_seconds = [], [], []
-        for frame, depth in zip(frames, truth, strict=True):
-            start = time.perf_counter()
-            estimate = odometer.step(
-                frame.left, frame.right, frame.intrinsics, frame.stamp_ns, frame.baseline
-            )
-            seconds.append(time.perf_counter() - start)
-            start = time.perf_counter()
-            if name not in NOT_AHEAD:
-                odometer.prepare_next()
-            ahead_seconds.append(time.perf_counter() - start)
-            poses.append(estimate.t_odom_cam)
-            seen = cropped(depth, estimate.input_crop)
-            scored = evaluate_depth_map(seen, estimate.depth, depth_scores.config)
-            if scored is not None:
-                depth_scores.images.append(scored)
-        numbers = np.array([f.index for f in frames])
-        gt = np.stack([f.gt_pose for f in frames])
-        matched = match_trajectories(numbers, gt, numbers, np.stack(poses), name=name)
-        odometry = evaluate_matched(matched, OdometryEvalConfig(alignment="none")).metrics()
-        ms = 1000.0 * np.asarray(seconds[1:])
-        ahead_ms = 1000.0 * np.asarray(ahead_seconds[1:])
-        rows.append(
-            (
-                name,
-                ms.mean(),
-                np.percentile(ms, 95),
-                ahead_ms.mean(),
-                (ms + ahead_ms).mean(),
-                odometry["t_rel_percent"],
-                odometry["r_rel_deg_per_100m"],
-                odometry["ate_m"],
-                depth_scores.metrics()["abs_rel"],
-            )
-        )
+    runs = {
+        name: _StageRun(Odometer.from_checkpoint(checkpoint, config=config))
+        for name, config in STAGES.items()
+    }
+    names = list(runs)
+    for index, (frame, depth) in enumerate(zip(frames, truth, strict=True)):
+        # every configuration steps this frame before any steps the next, each frame in
+        # another order, so a machine that slows down for a minute slows every row alike
+        turn = index % len(names)
+        for name in names[turn:] + names[:turn]:
+            runs[name].step(frame, depth, ahead=name not in NOT_AHEAD)
+    rows = [(name, *run.figures(name, frames)) for name, run in runs.items()]
 
     print(
         f"{len(frames)} frames at 416x128, {args.threads} thread(s), {cpu_name()}, "
