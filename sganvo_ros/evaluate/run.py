@@ -305,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
         "alignment_directions": args.alignment_directions,
         "network_precision": args.network_precision,
     }
-    refinement = {key: value for key, value in given.items() if value is not None}
+    chosen = {key: value for key, value in given.items() if value is not None}
     odometer = Odometer.from_checkpoint(
         args.checkpoint,
         args.device,
@@ -314,7 +314,7 @@ def run(args: argparse.Namespace) -> int:
             stereo_depth=not args.no_stereo_depth,
             ground_floor=not args.no_ground_floor,
             align_width=args.align_width,
-            **refinement,
+            **chosen,
         ),
     )
     with staged_output(out) as staging:

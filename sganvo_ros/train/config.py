@@ -167,8 +167,10 @@ class ValidationSection:
     Every pass scores two paths: the network alone (``network/...``: its own motion and
     depth, the paper's method) and the odometer (``odometer/...``) that ``odometer``
     configures: the node's, but with ``stereo_depth`` off by default, so its depth is the
-    network's too. A YAML ``odometer`` mapping is a whole ``OdometerConfig``: keys it leaves
-    out take the node's values, ``stereo_depth`` included. ``best_metric`` is one of
+    network's too, and the network in float32, so that the figures and ``best.pt`` are the
+    same on every machine. A YAML ``odometer`` mapping is a whole ``OdometerConfig``: keys it
+    leaves out take the node's values, ``stereo_depth`` and ``network_precision`` (``auto``)
+    included, so the shipped YAMLs set both. ``best_metric`` is one of
     :data:`LOWER_IS_BETTER`, the network alone's ``t_rel`` by default, so a refinement that
     hides a failing network cannot pick ``best.pt``; without held-out drives (or when they
     are too short for it, as ``t_rel`` needs 100 m) the epoch's mean training loss decides.
