@@ -19,9 +19,8 @@ in it.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-from collections.abc import Iterator
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -88,28 +87,24 @@ class PrecisionNetwork:
         """Whether this runs bfloat16 on a device without it: slower than float32 there."""
         return self.precision == "bfloat16" and not native_bfloat16(self._device_type)
 
-    @contextlib.contextmanager
-    def _arithmetic(self) -> Iterator[None]:
+    def _run(self, network_pass: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        """Run one pass in this precision; float32 passes through untouched."""
         if self.precision == "float32":
-            yield
-            return
+            return network_pass(*args, **kwargs)
         with torch.autocast(self._device_type, dtype=torch.bfloat16):
-            yield
+            return as_float32(network_pass(*args, **kwargs))
 
     def generate(self, *args: Any, **kwargs: Any) -> GeneratedFrame:
         """:meth:`SGANVO.generate`: the frame's depth and motion."""
-        with self._arithmetic():
-            return as_float32(self.model.generate(*args, **kwargs))
+        return self._run(self.model.generate, *args, **kwargs)
 
     def bottom_up(self, *args: Any, **kwargs: Any) -> tuple[StepOutput, SGANVOState]:
         """:meth:`SGANVO.bottom_up`: the frame's error images, the next step's input."""
-        with self._arithmetic():
-            return as_float32(self.model.bottom_up(*args, **kwargs))
+        return self._run(self.model.bottom_up, *args, **kwargs)
 
     def top_down(self, state: SGANVOState) -> Hidden:
         """:meth:`SGANVO.top_down`: the next frame's ConvLSTM states."""
-        with self._arithmetic():
-            return as_float32(self.model.top_down(state))
+        return self._run(self.model.top_down, state)
 
     def reset_hidden(self, state: SGANVOState) -> SGANVOState:
         """:meth:`SGANVO.reset_hidden`: the state with its ConvLSTM states zeroed."""
